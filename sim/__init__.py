@@ -1,0 +1,1 @@
+"""Stand-alone SITL-style simulated vehicles (quadrotor, ground rover) speaking MAVLink over UDP."""
