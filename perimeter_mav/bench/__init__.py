@@ -1,0 +1,1 @@
+"""Benchmarks behind ``perimeter-mav bench ...`` (figures are medians; never asserted in tests)."""

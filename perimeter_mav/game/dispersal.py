@@ -1,0 +1,93 @@
+"""The anti-chattering rule near the dispersal surface ``psi = 0``.
+
+On the dispersal surface the payoff has two symmetric maxima ``+-theta``; just off it, the global maximum is
+on the side of ``sign(psi)`` and a second, slightly worse local maximum persists on the other side. A
+strategy that always takes the global maximum flips its breaching point from one side to the other every
+time ``psi`` changes sign, which in closed loop happens every tick (the players chatter about ``psi = 0``).
+
+Two rules, one per player, both with a payoff margin ``margin_s`` (seconds):
+
+*Intruder: side hysteresis.* The intruder commits to a side ``sigma in {-1, +1}`` of the
+defender's azimuth. Each tick it keeps aiming at the local maximum on side ``sigma`` as long as that maximum
+exists and its payoff is within ``margin_s`` seconds of the global maximum; otherwise it switches to the
+global maximum's side. The first decision (and a decision on the surface itself) takes the global maximum,
+with the tie on the surface broken toward ``+theta``. The price is bounded: the chosen point's payoff is never
+more than ``margin_s`` from optimal.
+
+*Defender: hedge while tied.* While both local maxima exist and their payoffs are within ``margin_s`` of each
+other, the defender cannot know which one the intruder will take, and committing to one hands the intruder
+the other. It aims midway between the two breaching points (on the dispersal surface: straight down its
+own meridian, toward the intruder's azimuth), which keeps ``psi`` near 0 while it descends at full speed --
+the full-speed version of the sliding motion that tick-to-tick chattering approximates at reduced speed.
+Outside the tie band it aims at the global maximum.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from perimeter_mav.game import _kernels
+from perimeter_mav.game.breaching import validate_config
+
+DEFAULT_MARGIN_S = 0.05
+
+
+@dataclass(slots=True)
+class SideHysteresis:
+    """Stateful chooser of the breaching angle with side hysteresis (see the module docstring)."""
+
+    margin_s: float = DEFAULT_MARGIN_S
+    side: int = 0  # 0 = not committed yet
+    switches: int = 0
+
+    def choose(self, psi: float, phi: float, r: float, R: float, nu: float, v_D: float = 1.0) -> float:
+        """The breaching angle (relative to the defender's azimuth) to aim at this tick."""
+        psi, phi, r, R, nu = validate_config(psi, phi, r, R, nu)
+        theta, _, _ = _kernels.solve_one(psi, phi, r, R, nu)
+        side = 1 if theta > 0.0 else (-1 if theta < 0.0 else 0)
+        if side == 0 or self.side == 0 or side == self.side:
+            if side != 0 and side != self.side:
+                self.switches += self.side != 0
+                self.side = side
+            return float(theta)
+        other, found = _kernels.solve_far_side(psi, phi, r, R, nu)
+        if found and math.copysign(1.0, other) == self.side:
+            p_best = _payoff(theta, psi, phi, r, R, nu, v_D)
+            p_kept = _payoff(other, psi, phi, r, R, nu, v_D)
+            if p_best - p_kept <= self.margin_s:
+                return float(other)
+        self.side = side
+        self.switches += 1
+        return float(theta)
+
+
+def _payoff(theta: float, psi: float, phi: float, r: float, R: float, nu: float, v_D: float) -> float:
+    tau_d, tau_a = _kernels.target_times(theta, phi, psi, r, R, v_D, nu * v_D)
+    return float(tau_d - tau_a)
+
+
+@dataclass(slots=True)
+class DefenderHedge:
+    """The defender's tie rule near the dispersal surface (see the module docstring)."""
+
+    margin_s: float = DEFAULT_MARGIN_S
+    hedged_ticks: int = 0
+
+    def choose(self, psi: float, phi: float, r: float, R: float, nu: float, v_D: float = 1.0) -> float:
+        """The breaching angle (relative to the defender's azimuth) to aim at this tick."""
+        psi, phi, r, R, nu = validate_config(psi, phi, r, R, nu)
+        theta, _, flag = _kernels.solve_one(psi, phi, r, R, nu)
+        if flag == _kernels.FLAG_DISPERSAL:
+            self.hedged_ticks += 1
+            return 0.0
+        if flag == _kernels.FLAG_STRAIGHT_IN:
+            return float(theta)
+        other, found = _kernels.solve_far_side(psi, phi, r, R, nu)
+        if found:
+            p_best = _payoff(theta, psi, phi, r, R, nu, v_D)
+            p_other = _payoff(other, psi, phi, r, R, nu, v_D)
+            if p_best - p_other <= self.margin_s:
+                self.hedged_ticks += 1
+                return 0.5 * (float(theta) + float(other))
+        return float(theta)
