@@ -1,0 +1,213 @@
+"""``perimeter-sim``: one simulated vehicle (quad or rover) speaking MAVLink 2 over UDP, like SITL -I N.
+
+See docs/sim-mavlink.md for the full protocol. The process prints exactly one ready line on stdout, then
+serves until SIGINT/SIGTERM (exit 0). Bad arguments: one line on stderr, exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from perimeter_mav.geo import GeoError, GeoOrigin
+from sim.autopilot.params import ParamError
+from sim.clock import LockstepClock, RealtimeClock
+from sim.mavlink_io import ServerConfig, SigningKeyError, VehicleServer, build_stack, signing_key_from_text
+
+DEFAULT_HOME = (-35.363261, 149.165230, 584.0, 353.0)  # ArduPilot SITL's CMAC field, heading 353 deg
+BASE_PORT = 14560
+PORT_STRIDE = 10
+
+_EPILOG = f"""\
+ports: listens on UDP 127.0.0.1:{BASE_PORT}+{PORT_STRIDE}*N for --instance N unless --port is given; every
+  address that sends a datagram gets the telemetry; each --out HOST:PORT is pushed to as well.
+  The default --sysid is N+1 (as PX4 SITL's multi-instance).
+home: --home LAT,LON,ALT,HEADING (deg, deg, m AMSL, deg); default {",".join(f"{v:g}" for v in DEFAULT_HOME)}.
+  The local NED origin is home.
+lockstep protocol (--lockstep): time stands still until a client sends COMMAND_LONG
+  MAV_CMD_USER_1 (31010) to this system, component 1, with param1 = seconds to advance (>= 0, rounded to
+  the 10 ms autopilot tick, at most 3600). The vehicle steps that many ticks, sends every stream message
+  that came due (stamped with sim time), then a COMMAND_ACK (command 31010, result ACCEPTED,
+  result_param2 = sim time in ms) to the requester, last. Messages received between advances are
+  handled at the current sim time, in arrival order. Same inputs give the same bytes.
+signing: --signing-key KEY (64 hex chars = the 32-byte key; anything else is hashed with SHA-256, as
+  MAVProxy's 'signing setup' does): only correctly signed messages are accepted, others are counted,
+  dropped and reported by STATUSTEXT; everything sent is signed.
+"""
+
+
+class CliError(Exception):
+    """A command-line value that cannot be used."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        """One line on stderr and exit 2, no usage dump."""
+        raise CliError(message)
+
+
+def _home(text: str) -> tuple[float, float, float, float]:
+    parts = text.split(",")
+    if len(parts) != 4:
+        raise argparse.ArgumentTypeError(f"--home wants LAT,LON,ALT,HEADING, got {text!r}")
+    try:
+        lat, lon, alt, hdg = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--home wants four numbers LAT,LON,ALT,HEADING, got {text!r}"
+        ) from None
+    if not all(math.isfinite(v) for v in (lat, lon, alt, hdg)) or abs(lat) > 90 or abs(lon) > 180:
+        raise argparse.ArgumentTypeError(f"--home {text!r}: latitude in [-90, 90], longitude in [-180, 180]")
+    return lat, lon, alt, hdg
+
+
+def _hostport(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host:
+        raise argparse.ArgumentTypeError(f"--out wants HOST:PORT, got {text!r}")
+    try:
+        p = int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--out {text!r}: port must be an integer") from None
+    if not 1 <= p <= 65535:
+        raise argparse.ArgumentTypeError(f"--out {text!r}: port must be in 1..65535")
+    return host, p
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"--param wants NAME=VALUE, got {text!r}")
+    try:
+        return name.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--param {text!r}: value must be a number") from None
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``perimeter-sim`` argument parser."""
+    p = _Parser(
+        prog="perimeter-sim",
+        description="A simulated quadrotor or rover that MAVLink clients fly like ArduPilot or PX4 SITL.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--vehicle", choices=("quad", "rover"), default="quad", help="vehicle kind (default quad)")
+    p.add_argument(
+        "--instance", "-I", type=int, default=0, help="instance number N (port and sysid defaults)"
+    )
+    p.add_argument(
+        "--autopilot", choices=("ardupilot", "px4"), default="ardupilot", help="flavour to emulate"
+    )
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=int, help=f"UDP port to listen on (default {BASE_PORT}+{PORT_STRIDE}*N)")
+    p.add_argument("--out", type=_hostport, action="append", default=[], help="also push to HOST:PORT")
+    p.add_argument("--sysid", type=int, help="MAVLink system id (default N+1)")
+    p.add_argument("--home", type=_home, default=DEFAULT_HOME, help="LAT,LON,ALT,HEADING of home")
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument("--speedup", type=_positive, default=1.0, help="realtime speed-up factor (default 1)")
+    clock.add_argument("--lockstep", action="store_true", help="advance only on MAV_CMD_USER_1 (see below)")
+    p.add_argument("--param", type=_param, action="append", default=[], help="autopilot NAME=VALUE at boot")
+    p.add_argument("--signing-key", help="require MAVLink 2 signing with this key (hex-64 or passphrase)")
+    p.add_argument("--airframe", help="airframe TOML name or path (default per vehicle kind)")
+    p.add_argument("--physics-hz", type=_positive, default=1000.0, help="physics rate in Hz (default 1000)")
+    p.add_argument("--seed", type=int, default=0, help="model seed (default 0)")
+    p.add_argument("--stand-in-model", action="store_true", help=argparse.SUPPRESS)
+    return p
+
+
+def _make_model(args: argparse.Namespace) -> object:
+    if args.stand_in_model:
+        from sim.autopilot._kinematic import KinematicVehicle
+
+        return KinematicVehicle(args.vehicle)
+    try:
+        from sim.models import make_vehicle
+    except ImportError as exc:  # pragma: no cover - depends on the tree
+        raise CliError(f"the physics model sim.models is not available ({exc})") from exc
+    try:
+        model = make_vehicle(args.vehicle, airframe=args.airframe, physics_hz=args.physics_hz, seed=args.seed)
+    except (KeyError, ValueError, OSError) as exc:
+        raise CliError(f"cannot build the {args.vehicle} model: {exc}") from exc
+    return model
+
+
+def _configure(args: argparse.Namespace) -> VehicleServer:
+    if args.instance < 0 or args.instance > 99:
+        raise CliError(f"--instance {args.instance}: accepted 0..99")
+    port = args.port if args.port is not None else BASE_PORT + PORT_STRIDE * args.instance
+    if not 0 <= port <= 65535:
+        raise CliError(f"--port {port}: accepted 0..65535 (0 = any free port)")
+    sysid = args.sysid if args.sysid is not None else args.instance + 1
+    if not 1 <= sysid <= 250:
+        raise CliError(f"--sysid {sysid}: accepted 1..250")
+    lat, lon, alt, heading = args.home
+    try:
+        origin = GeoOrigin(lat, lon, alt)
+    except GeoError as exc:
+        raise CliError(str(exc)) from exc
+    key = None
+    if args.signing_key is not None:
+        try:
+            key = signing_key_from_text(args.signing_key)
+        except SigningKeyError as exc:
+            raise CliError(str(exc)) from exc
+    model = _make_model(args)
+    model.reset(np.zeros(3), math.radians(heading))  # type: ignore[attr-defined]
+    try:
+        protocol = build_stack(
+            model,
+            autopilot=args.autopilot,
+            home=origin,
+            instance=args.instance,
+            lockstep=args.lockstep,
+            params=dict(args.param),
+            sysid=sysid,
+        )
+    except ParamError as exc:
+        raise CliError(f"--param: {exc}") from exc
+    clock = LockstepClock() if args.lockstep else RealtimeClock(args.speedup)
+    try:
+        return VehicleServer(protocol, clock, ServerConfig((args.host, port), list(args.out), key))
+    except OSError as exc:
+        raise CliError(f"cannot listen on udp {args.host}:{port}: {exc.strerror or exc}") from exc
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one simulated vehicle; returns the process exit code."""
+    try:
+        args = build_parser().parse_args(argv)
+        server = _configure(args)
+    except CliError as exc:
+        print(f"perimeter-sim: error: {exc}", file=sys.stderr)
+        return 2
+    host, port = server.address
+    outs = ",".join(f"{h}:{p}" for h, p in server.config.outs) or "none"
+    print(
+        f"perimeter-sim ready: {args.vehicle} {args.autopilot} sysid={server.protocol.sysid} "
+        f"udp={host}:{port} out={outs} clock={server.clock.describe()} "
+        f"signing={'on' if server.config.signing_key else 'off'}",
+        flush=True,
+    )
+    try:
+        return server.run()
+    except KeyboardInterrupt:  # a second Ctrl-C during shutdown
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,183 @@
+"""ArduPilot Copter / Rover flavour: mode numbers, parameters (cm-based for Copter), semantics.
+
+Copter modes as ``ArduCopter/mode.h`` numbers them; Rover modes as ``Rover/mode.h``. GUIDED accepts
+position targets; NAV_TAKEOFF works only in GUIDED when armed (param7 = altitude above home); velocity and
+acceleration targets time out after GUID_TIMEOUT while position targets are held; the fence (FENCE_ENABLE,
+off by default) acts per FENCE_ACTION (1 = RTL, 2 = LAND, 4 = BRAKE, 0 = report only).
+"""
+
+from __future__ import annotations
+
+import math
+
+from sim.autopilot.flavour import (
+    MAV_MODE_FLAG_AUTO_ENABLED,
+    MAV_MODE_FLAG_GUIDED_ENABLED,
+    MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
+    MAV_MODE_FLAG_STABILIZE_ENABLED,
+    MAV_RESULT_FAILED,
+    Behaviour,
+    FailsafeAction,
+    FenceConfig,
+    Flavour,
+    ModeSpec,
+)
+from sim.autopilot.params import ParamSpec, ParamTable
+
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+
+_M = MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | MAV_MODE_FLAG_STABILIZE_ENABLED
+_G = _M | MAV_MODE_FLAG_GUIDED_ENABLED
+_A = _G | MAV_MODE_FLAG_AUTO_ENABLED
+
+COPTER_MODES = [
+    ModeSpec("STABILIZE", 0, Behaviour.MANUAL, True, _M),
+    ModeSpec("ACRO", 1, Behaviour.MANUAL, True, _M),
+    ModeSpec("ALT_HOLD", 2, Behaviour.MANUAL, True, _M),
+    ModeSpec("AUTO", 3, Behaviour.MISSION, False, _A),
+    ModeSpec("GUIDED", 4, Behaviour.GUIDED, True, _G),
+    ModeSpec("LOITER", 5, Behaviour.HOLD, True, _M),
+    ModeSpec("RTL", 6, Behaviour.RTL, False, _A),
+    ModeSpec("LAND", 9, Behaviour.LAND, False, _A),
+    ModeSpec("POSHOLD", 16, Behaviour.HOLD, True, _M),
+    ModeSpec("BRAKE", 17, Behaviour.HOLD, True, _G),
+]
+ROVER_MODES = [
+    ModeSpec("MANUAL", 0, Behaviour.MANUAL, True, _M),
+    ModeSpec("ACRO", 1, Behaviour.MANUAL, True, _M),
+    ModeSpec("STEERING", 3, Behaviour.MANUAL, True, _M),
+    ModeSpec("HOLD", 4, Behaviour.HOLD, True, _M),
+    ModeSpec("LOITER", 5, Behaviour.HOLD, True, _G),
+    ModeSpec("AUTO", 10, Behaviour.MISSION, False, _A),
+    ModeSpec("RTL", 11, Behaviour.RTL, False, _A),
+    ModeSpec("SMART_RTL", 12, Behaviour.RTL, False, _A),
+    ModeSpec("GUIDED", 15, Behaviour.GUIDED, True, _G),
+]
+
+_COMMON = [
+    ParamSpec("SYSID_THISMAV", 1, True, 1, 255, doc="MAVLink system id of this vehicle"),
+    ParamSpec("SYSID_MYGCS", 255, True, 1, 255, doc="system id of the GCS the GCS failsafe watches"),
+    ParamSpec("FS_GCS_ENABLE", 0, True, 0, 7, doc="GCS heartbeat failsafe: 0 off, 1-3,6 RTL, 4,5,7 LAND"),
+    ParamSpec("FS_GCS_TIMEOUT", 5.0, False, 2, 120, doc="GCS failsafe timeout, s"),
+    ParamSpec("FENCE_ENABLE", 0, True, 0, 1, doc="geofence on/off"),
+    ParamSpec("FENCE_TYPE", 7, True, 0, 15, doc="bit 0 max altitude, bit 1 circle about home"),
+    ParamSpec("FENCE_RADIUS", 300.0, False, 30, 10000, doc="circular fence radius about home, m"),
+    ParamSpec("FENCE_ALT_MAX", 100.0, False, 10, 1000, doc="fence maximum altitude above home, m"),
+    ParamSpec("FENCE_ACTION", 1, True, 0, 7, doc="breach action: 0 report, 1 RTL, 2 LAND, 4 BRAKE"),
+]
+
+COPTER_PARAMS = [
+    *_COMMON,
+    ParamSpec("WPNAV_SPEED", 1000.0, False, 10, 2000, "max_speed_xy_mps", 0.01, "horizontal speed, cm/s"),
+    ParamSpec("WPNAV_SPEED_UP", 250.0, False, 10, 1000, "max_speed_up_mps", 0.01, "climb speed, cm/s"),
+    ParamSpec("WPNAV_SPEED_DN", 150.0, False, 10, 500, "max_speed_down_mps", 0.01, "descent speed, cm/s"),
+    ParamSpec("WPNAV_ACCEL", 250.0, False, 50, 500, "max_accel_xy_mps2", 0.01, "horizontal accel, cm/s/s"),
+    ParamSpec("WPNAV_ACCEL_Z", 100.0, False, 50, 500, "max_accel_z_mps2", 0.01, "vertical accel, cm/s/s"),
+    ParamSpec(
+        "ATC_RATE_Y_MAX", 90.0, False, 1, 1080, "max_yaw_rate_radps", math.pi / 180, "max yaw rate, deg/s"
+    ),
+    ParamSpec("GUID_TIMEOUT", 3.0, False, 0.1, 5, doc="velocity/accel target timeout in GUIDED, s"),
+    ParamSpec("RTL_ALT", 1500.0, False, 200, 300000, doc="RTL altitude above home, cm"),
+    ParamSpec("LAND_SPEED", 50.0, False, 30, 200, doc="final descent speed, cm/s"),
+    ParamSpec("DISARM_DELAY", 10, True, 0, 127, doc="auto-disarm delay when landed, s (0 off)"),
+]
+ROVER_PARAMS = [
+    *_COMMON,
+    ParamSpec("CRUISE_SPEED", 2.0, False, 0.1, 100, "max_speed_mps", 1.0, "speed, m/s"),
+    ParamSpec("ATC_ACCEL_MAX", 1.0, False, 0.1, 10, "max_accel_mps2", 1.0, "acceleration, m/s/s"),
+    ParamSpec(
+        "ATC_STR_RAT_MAX", 120.0, False, 1, 1000, "max_yaw_rate_radps", math.pi / 180, "max turn rate, deg/s"
+    ),
+]
+
+
+class ArduPilotFlavour(Flavour):
+    """ArduPilot Copter (``kind="quad"``) or Rover (``kind="rover"``)."""
+
+    name = "ardupilot"
+    mav_autopilot = MAV_AUTOPILOT_ARDUPILOTMEGA
+    arm_denied_result = MAV_RESULT_FAILED
+    sysid_param = "SYSID_THISMAV"
+    takeoff_switches_mode = False
+    setpoint_takes_off = False
+    guided_needs_stream = False
+    takeoff_alt_is_amsl = False
+
+    def _modes(self) -> list[ModeSpec]:
+        return list(COPTER_MODES if self.kind == "quad" else ROVER_MODES)
+
+    def param_specs(self) -> list[ParamSpec]:
+        """Copter or Rover parameter table."""
+        return list(COPTER_PARAMS if self.kind == "quad" else ROVER_PARAMS)
+
+    @property
+    def initial_mode(self) -> ModeSpec:
+        """STABILIZE (Copter) / MANUAL (Rover), as at boot."""
+        return self.modes[0]
+
+    def decode_do_set_mode(self, param1: float, param2: float, param3: float) -> int | None:
+        """ArduPilot: param1 has the custom-mode flag, param2 is the mode number."""
+        if not int(param1) & 1:
+            return None
+        return int(param2)
+
+    def guided_timeout_s(self, params: ParamTable) -> float:
+        """GUID_TIMEOUT (Copter); Rover stops after 3 s too."""
+        return params.get("GUID_TIMEOUT") if "GUID_TIMEOUT" in params else 3.0
+
+    def setpoint_loss(self, params: ParamTable) -> tuple[float, FailsafeAction]:
+        """ArduPilot has no setpoint-loss mode change: targets just time out (see guided_timeout_s)."""
+        return math.inf, FailsafeAction.NONE
+
+    def fence(self, params: ParamTable) -> FenceConfig:
+        """FENCE_ENABLE / FENCE_TYPE / FENCE_RADIUS / FENCE_ALT_MAX / FENCE_ACTION."""
+        ftype = int(params.get("FENCE_TYPE"))
+        action = {0: FailsafeAction.WARN, 2: FailsafeAction.LAND, 4: FailsafeAction.HOLD}.get(
+            int(params.get("FENCE_ACTION")), FailsafeAction.RTL
+        )
+        if self.kind == "rover" and action is FailsafeAction.LAND:
+            action = FailsafeAction.HOLD
+        return FenceConfig(
+            enabled=params.get("FENCE_ENABLE") >= 1,
+            radius_m=params.get("FENCE_RADIUS") if ftype & 2 else 0.0,
+            alt_max_m=params.get("FENCE_ALT_MAX") if (ftype & 1 and self.kind == "quad") else 0.0,
+            action=action,
+        )
+
+    def gcs_failsafe(self, params: ParamTable) -> tuple[int, float, FailsafeAction]:
+        """FS_GCS_ENABLE with SYSID_MYGCS heartbeats and FS_GCS_TIMEOUT."""
+        mode = int(params.get("FS_GCS_ENABLE"))
+        if mode == 0:
+            action = FailsafeAction.NONE
+        elif mode in (4, 5, 7):
+            action = FailsafeAction.LAND if self.kind == "quad" else FailsafeAction.HOLD
+        else:
+            action = FailsafeAction.RTL
+        return int(params.get("SYSID_MYGCS")), params.get("FS_GCS_TIMEOUT"), action
+
+    def takeoff_alt_default_m(self, params: ParamTable) -> float:
+        """ArduPilot needs param7; a zero/NaN altitude falls back to 1 m (PILOT_TKOFF_ALT-like)."""
+        return 1.0
+
+    def land_speed_mps(self, params: ParamTable, alt_m: float) -> float:
+        """WPNAV_SPEED_DN above 10 m, LAND_SPEED below."""
+        if alt_m > 10.0:
+            return params.get("WPNAV_SPEED_DN") * 0.01
+        return params.get("LAND_SPEED") * 0.01
+
+    def rtl_alt_m(self, params: ParamTable) -> float:
+        """RTL_ALT in metres (Rover: 0)."""
+        return params.get("RTL_ALT") * 0.01 if "RTL_ALT" in params else 0.0
+
+    def disarm_delays_s(self, params: ParamTable) -> tuple[float, float]:
+        """DISARM_DELAY on the ground; immediate (0.5 s land detector) after LAND."""
+        d = params.get("DISARM_DELAY") if "DISARM_DELAY" in params else 0.0
+        return (d if d > 0 else math.inf), 0.5
+
+    def text_prearm(self, reason: str) -> str:
+        """ArduPilot style: ``PreArm: ...`` / ``Arm: ...``."""
+        return f"PreArm: {reason}"
+
+    def text_mode_change_failed(self, name: str, reason: str) -> str:
+        """ArduPilot style mode-change failure."""
+        return f"Mode change to {name} failed: {reason}"

@@ -1,0 +1,594 @@
+"""The flavour-independent autopilot: arming, modes, takeoff/land, setpoints, failsafes, fence, params.
+
+:class:`Autopilot` owns a :class:`sim.vehicle.VehicleModel` and advances it in fixed autopilot ticks
+(``tick_s``, 10 ms by default): each tick it runs its logic at the current sim time, hands the model a
+:class:`~sim.vehicle.MotionRef` when the reference changes, then steps the model by one tick. It has no
+sockets and reads no clock: sim time is ``tick_index * tick_s``. MAVLink decoding lives in
+``protocol.py``; numbering and semantics per stack in the flavour.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.autopilot.flavour import (
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_FAILED,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+    MAV_RESULT_UNSUPPORTED,
+    MAV_SEVERITY_CRITICAL,
+    MAV_SEVERITY_INFO,
+    MAV_SEVERITY_WARNING,
+    Behaviour,
+    FailsafeAction,
+    Flavour,
+    ModeSpec,
+)
+from sim.autopilot.params import ParamError, ParamTable
+from sim.vehicle import MotionRef, VehicleModel, VehicleState
+
+ARM_FORCE_MAGIC = 21196
+
+MAV_STATE_STANDBY = 3
+MAV_STATE_ACTIVE = 4
+MAV_STATE_CRITICAL = 5
+
+MAV_LANDED_STATE_ON_GROUND = 1
+MAV_LANDED_STATE_IN_AIR = 2
+MAV_LANDED_STATE_TAKEOFF = 3
+MAV_LANDED_STATE_LANDING = 4
+
+_GROUND_IDLE = MotionRef(vel_ned_mps=np.array([0.0, 0.0, 0.3]))
+_REACHED_M = 0.15
+
+
+@dataclass(frozen=True, slots=True)
+class Outcome:
+    """Result of a command: a MAV_RESULT and an optional STATUSTEXT explaining it."""
+
+    result: int
+    text: str | None = None
+    severity: int = MAV_SEVERITY_INFO
+
+
+@dataclass(slots=True)
+class _Target:
+    ref: MotionRef
+    t_s: float
+    has_pos: bool
+
+
+def _yaw_of(q_wxyz: np.ndarray) -> float:
+    w, x, y, z = (float(v) for v in q_wxyz)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class Autopilot:
+    """One simulated autopilot instance driving one vehicle model."""
+
+    def __init__(
+        self,
+        flavour: Flavour,
+        model: VehicleModel,
+        *,
+        tick_s: float = 0.01,
+        ready_after_s: float = 1.0,
+    ):
+        if flavour.kind != model.kind:
+            raise ValueError(f"flavour is for {flavour.kind!r} but the model is a {model.kind!r}")
+        self.flavour = flavour
+        self.model = model
+        self.kind = model.kind
+        self.tick_s = float(tick_s)
+        self.ready_after_s = float(ready_after_s)
+        self.params = ParamTable(flavour.param_specs())
+        self.tick_index = 0
+        self.mode: ModeSpec = flavour.initial_mode
+        self.armed = False
+        self.landed = True
+        self.statustexts: list[tuple[int, str]] = []
+        self.failsafe: str | None = None
+        self._target: _Target | None = None
+        self._target_timed_out = False
+        self._sp_times_s: deque[float] = deque(maxlen=4)
+        self._hold_pos = np.zeros(3)
+        self._hold_yaw = 0.0
+        self._takeoff_z: float | None = None
+        self._no_land_detect_until_s = 0.0
+        self._ground_contact_s = 0.0
+        self._landed_since_s = 0.0
+        self._flown_since_arm = False
+        self._rtl_phase = ""
+        self._rtl_alt_m = 0.0
+        self._pending_takeoff_alt_m: float | None = None
+        self._fence_breached = False
+        self._gcs_last_s: float | None = None
+        self._ref: MotionRef = _GROUND_IDLE
+        self.last_ref: MotionRef = _GROUND_IDLE
+        self.push_model_params()
+        self.model.command(self._ref)
+
+    # -- time and state ---------------------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        """Sim time, seconds since boot."""
+        return self.tick_index * self.tick_s
+
+    @property
+    def state(self) -> VehicleState:
+        """The model's current state."""
+        return self.model.state
+
+    @property
+    def ready(self) -> bool:
+        """Whether the simulated estimator has converged (pre-arm 'EKF ready' check)."""
+        return self.t_s >= self.ready_after_s
+
+    @property
+    def sysid(self) -> int:
+        """MAVLink system id (the flavour's SYSID parameter)."""
+        return int(self.params.get(self.flavour.sysid_param))
+
+    def base_mode(self) -> int:
+        """HEARTBEAT base_mode: custom-mode flag, the mode's flags and the armed bit."""
+        bm = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | self.mode.base_flags
+        if self.armed:
+            bm |= MAV_MODE_FLAG_SAFETY_ARMED
+        return bm
+
+    def system_status(self) -> int:
+        """HEARTBEAT system_status."""
+        if self.failsafe is not None and self.armed:
+            return MAV_STATE_CRITICAL
+        return MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY
+
+    def landed_state(self) -> int:
+        """EXTENDED_SYS_STATE landed_state."""
+        if self.kind == "rover" or self.landed:
+            return MAV_LANDED_STATE_ON_GROUND
+        if self._takeoff_z is not None:
+            return MAV_LANDED_STATE_TAKEOFF
+        if self.mode.behaviour is Behaviour.LAND or self._rtl_phase == "land":
+            return MAV_LANDED_STATE_LANDING
+        return MAV_LANDED_STATE_IN_AIR
+
+    def position_target(self) -> MotionRef:
+        """The reference currently handed to the model (for POSITION_TARGET_LOCAL_NED)."""
+        return self._ref
+
+    def say(self, text: str, severity: int = MAV_SEVERITY_INFO) -> None:
+        """Queue a STATUSTEXT."""
+        self.statustexts.append((severity, text))
+
+    # -- parameters -------------------------------------------------------------------------------------
+    def push_model_params(self) -> None:
+        """Push the generic limits implied by the autopilot parameters into the model."""
+        model_params = self.model.get_params()
+        for name, value in self.params.generic_values().items():
+            if name in model_params:
+                self.model.set_param(name, value)
+
+    def set_param(self, name: str, value: float) -> float:
+        """Set an autopilot parameter (pushing mapped limits into the model); returns the stored value."""
+        stored = self.params.set(name, value)
+        spec = self.params.spec(name)
+        if spec.generic is not None and spec.generic in self.model.get_params():
+            try:
+                self.model.set_param(spec.generic, stored * spec.to_generic)
+            except (KeyError, ValueError) as exc:
+                raise ParamError(f"parameter {name}: the vehicle model refused {stored:g}: {exc}") from exc
+        return stored
+
+    # -- arming -----------------------------------------------------------------------------------------
+    def arm(self, force: bool = False) -> Outcome:
+        """MAV_CMD_COMPONENT_ARM_DISARM param1=1 with pre-arm checks (``force`` skips them)."""
+        if self.armed:
+            return Outcome(MAV_RESULT_ACCEPTED)
+        fl = self.flavour
+        if not force:
+            reason = None
+            if not self.ready:
+                reason = (
+                    "EKF still initialising" if fl.name == "ardupilot" else "ekf2 not ready, GPS fix pending"
+                )
+            elif not self.mode.can_arm:
+                reason = f"Mode {self.mode.name} not armable"
+            elif self._outside_fence(self.state.pos_ned_m):
+                reason = "vehicle outside fence"
+            if reason is not None:
+                return Outcome(fl.arm_denied_result, fl.text_prearm(reason), MAV_SEVERITY_CRITICAL)
+        self.armed = True
+        self.model.set_armed(True)
+        self._landed_since_s = self.t_s
+        self._flown_since_arm = False
+        self.failsafe = None
+        self._capture_hold()
+        if self.mode.behaviour is Behaviour.TAKEOFF and self.kind == "quad":
+            alt_m = self._pending_takeoff_alt_m or self.flavour.takeoff_alt_default_m(self.params)
+            self._pending_takeoff_alt_m = None
+            self._start_takeoff(alt_m)
+        self._update_ref_for_mode()
+        self.say("Arming motors" if fl.name == "ardupilot" else "Armed by external command")
+        return Outcome(MAV_RESULT_ACCEPTED)
+
+    def disarm(self, force: bool = False, reason: str = "") -> Outcome:
+        """Disarm; in the air only with ``force`` (as both stacks require)."""
+        if not self.armed:
+            return Outcome(MAV_RESULT_ACCEPTED)
+        if self.kind == "quad" and not self.landed and not force:
+            text = (
+                "Disarm: vehicle in air"
+                if self.flavour.name == "ardupilot"
+                else "Disarming denied: not landed"
+            )
+            return Outcome(self.flavour.arm_denied_result, text, MAV_SEVERITY_WARNING)
+        self._do_disarm(reason or "Disarming motors")
+        return Outcome(MAV_RESULT_ACCEPTED)
+
+    def _do_disarm(self, text: str) -> None:
+        self.armed = False
+        self.model.set_armed(False)
+        self._takeoff_z = None
+        self._rtl_phase = ""
+        if self.kind == "quad":
+            self.landed = True
+        self.say(text)
+        self._set_ref(_GROUND_IDLE)
+
+    # -- modes ------------------------------------------------------------------------------------------
+    def set_mode_custom(self, custom_mode: int) -> Outcome:
+        """Switch to the mode whose heartbeat custom_mode is ``custom_mode``."""
+        spec = self.flavour.mode_by_custom(custom_mode)
+        if spec is None:
+            return Outcome(MAV_RESULT_UNSUPPORTED, f"Unknown mode {custom_mode}", MAV_SEVERITY_WARNING)
+        return self.set_mode(spec)
+
+    def set_mode(self, spec: ModeSpec) -> Outcome:
+        """Switch mode, applying each stack's entry conditions."""
+        fl = self.flavour
+        if spec is self.mode:
+            return Outcome(MAV_RESULT_ACCEPTED)
+        needs_pos = spec.behaviour in (Behaviour.GUIDED, Behaviour.HOLD, Behaviour.RTL, Behaviour.MISSION)
+        if needs_pos and not self.ready:
+            return Outcome(MAV_RESULT_FAILED, fl.text_mode_change_failed(spec.name, "requires position"))
+        if spec.behaviour is Behaviour.MISSION and fl.name == "ardupilot" and self.armed:
+            return Outcome(MAV_RESULT_FAILED, fl.text_mode_change_failed(spec.name, "no mission"))
+        if spec.behaviour is Behaviour.GUIDED and fl.guided_needs_stream and not self._setpoints_streaming():
+            return Outcome(
+                MAV_RESULT_DENIED,
+                fl.text_mode_change_failed(spec.name, "no offboard signal (stream setpoints first, > 2 Hz)"),
+                MAV_SEVERITY_CRITICAL,
+            )
+        self._enter_mode(spec)
+        return Outcome(MAV_RESULT_ACCEPTED)
+
+    def _enter_mode(self, spec: ModeSpec) -> None:
+        self.mode = spec
+        self._rtl_phase = ""
+        if spec.behaviour not in (Behaviour.GUIDED, Behaviour.TAKEOFF):
+            self._takeoff_z = None
+        self._capture_hold()
+        b = spec.behaviour
+        if b is Behaviour.GUIDED:
+            if not self.flavour.guided_needs_stream:
+                self._target = None  # ArduPilot GUIDED starts by holding position
+            self._target_timed_out = False
+        elif b is Behaviour.RTL:
+            self._rtl_phase = "climb" if self.kind == "quad" else "return"
+        elif b is Behaviour.TAKEOFF and self.armed and self.landed:
+            self._start_takeoff(self.flavour.takeoff_alt_default_m(self.params))
+        self._update_ref_for_mode()
+
+    def _failsafe_to(self, action: FailsafeAction, why: str) -> None:
+        self.failsafe = why
+        if action is FailsafeAction.NONE:
+            return
+        if action is FailsafeAction.WARN:
+            self.say(why, MAV_SEVERITY_CRITICAL)
+            return
+        behaviour = {
+            FailsafeAction.HOLD: Behaviour.HOLD,
+            FailsafeAction.RTL: Behaviour.RTL,
+            FailsafeAction.LAND: Behaviour.LAND,
+        }[action]
+        if self.kind == "rover" and behaviour is Behaviour.LAND:
+            behaviour = Behaviour.HOLD
+        spec = self.flavour.mode_for_behaviour(behaviour)
+        self.say(f"{why}: switching to {spec.name}", MAV_SEVERITY_CRITICAL)
+        if spec is not self.mode:
+            self._enter_mode(spec)
+
+    # -- takeoff / land ---------------------------------------------------------------------------------
+    def takeoff(self, alt_m: float | None) -> Outcome:
+        """MAV_CMD_NAV_TAKEOFF with the target altitude above home (None = the stack's default)."""
+        fl = self.flavour
+        if self.kind != "quad":
+            return Outcome(MAV_RESULT_UNSUPPORTED)
+        if alt_m is None or not math.isfinite(alt_m) or alt_m <= 0.0:
+            alt_m = fl.takeoff_alt_default_m(self.params)
+        if fl.takeoff_switches_mode:
+            if not self.landed:
+                return Outcome(MAV_RESULT_FAILED, "Takeoff denied: already flying", MAV_SEVERITY_WARNING)
+            if not self.ready:
+                return Outcome(MAV_RESULT_TEMPORARILY_REJECTED, "Takeoff denied: not ready")
+            self.mode = fl.mode_by_name("TAKEOFF")
+            self._rtl_phase = ""
+            self._capture_hold()
+            if self.armed:
+                self._start_takeoff(alt_m)
+            else:
+                self._pending_takeoff_alt_m = alt_m
+            self._update_ref_for_mode()
+            return Outcome(MAV_RESULT_ACCEPTED)
+        if self.mode.behaviour is not Behaviour.GUIDED:
+            return Outcome(MAV_RESULT_FAILED, "Takeoff: mode must be GUIDED", MAV_SEVERITY_WARNING)
+        if not self.armed:
+            return Outcome(MAV_RESULT_FAILED, "Takeoff: motors not armed", MAV_SEVERITY_WARNING)
+        if not self.landed:
+            return Outcome(MAV_RESULT_FAILED, "Takeoff: already flying", MAV_SEVERITY_WARNING)
+        self._target = None
+        self._start_takeoff(alt_m)
+        return Outcome(MAV_RESULT_ACCEPTED)
+
+    def _start_takeoff(self, alt_m: float) -> None:
+        st = self.state
+        self._takeoff_z = -float(alt_m)
+        self.landed = False
+        self._flown_since_arm = True
+        self._no_land_detect_until_s = self.t_s + 3.0
+        self._hold_pos = np.array([st.pos_ned_m[0], st.pos_ned_m[1], -float(alt_m)])
+        self._hold_yaw = _yaw_of(st.quat_wxyz)
+        self._set_ref(MotionRef(pos_ned_m=self._hold_pos.copy(), yaw_rad=self._hold_yaw))
+
+    def land(self) -> Outcome:
+        """MAV_CMD_NAV_LAND: switch to the LAND mode."""
+        if self.kind != "quad":
+            return Outcome(MAV_RESULT_UNSUPPORTED)
+        return self.set_mode(self.flavour.mode_for_behaviour(Behaviour.LAND))
+
+    def return_to_launch(self) -> Outcome:
+        """MAV_CMD_NAV_RETURN_TO_LAUNCH: switch to RTL."""
+        return self.set_mode(self.flavour.mode_for_behaviour(Behaviour.RTL))
+
+    # -- setpoints --------------------------------------------------------------------------------------
+    def submit_target(self, ref: MotionRef) -> bool:
+        """A decoded position target in local NED. Returns whether it is now being followed."""
+        self._sp_times_s.append(self.t_s)
+        if self.mode.behaviour is not Behaviour.GUIDED:
+            if self.flavour.guided_needs_stream:
+                self._target = _Target(self._with_yaw(ref), self.t_s, ref.pos_ned_m is not None)
+            return False
+        if (
+            ref.pos_ned_m is not None
+            and self.flavour.name == "ardupilot"
+            and self._outside_fence(ref.pos_ned_m)
+        ):
+            return False
+        self._target = _Target(self._with_yaw(ref), self.t_s, ref.pos_ned_m is not None)
+        self._target_timed_out = False
+        if self._takeoff_z is not None and not self.landed:
+            self._takeoff_z = None  # a new destination replaces the takeoff climb
+        self._update_ref_for_mode()
+        return True
+
+    def _with_yaw(self, ref: MotionRef) -> MotionRef:
+        if ref.yaw_rad is not None or ref.yaw_rate_radps is not None:
+            return ref
+        return MotionRef(
+            ref.pos_ned_m, ref.vel_ned_mps, ref.acc_ned_mps2, _yaw_of(self.state.quat_wxyz), None
+        )
+
+    def _setpoints_streaming(self) -> bool:
+        ts = self._sp_times_s
+        if len(ts) < 2:
+            return False
+        return self.t_s - ts[-1] <= 0.5 and ts[-1] - ts[-2] <= 0.5
+
+    def gcs_heartbeat(self, sysid: int) -> None:
+        """A HEARTBEAT from a GCS with ``sysid`` arrived (GCS failsafe bookkeeping)."""
+        gcs_id, _, _ = self.flavour.gcs_failsafe(self.params)
+        if sysid == gcs_id:
+            self._gcs_last_s = self.t_s
+
+    # -- geometry helpers -------------------------------------------------------------------------------
+    def _outside_fence(self, pos_ned_m: np.ndarray) -> bool:
+        fence = self.flavour.fence(self.params)
+        if not fence.enabled:
+            return False
+        if fence.radius_m > 0 and math.hypot(float(pos_ned_m[0]), float(pos_ned_m[1])) > fence.radius_m:
+            return True
+        return fence.alt_max_m > 0 and -float(pos_ned_m[2]) > fence.alt_max_m
+
+    def _capture_hold(self) -> None:
+        st = self.state
+        self._hold_pos = st.pos_ned_m.copy()
+        self._hold_yaw = _yaw_of(st.quat_wxyz)
+
+    def _set_ref(self, ref: MotionRef) -> None:
+        self._ref = ref
+
+    def _hold_ref(self) -> MotionRef:
+        if self.kind == "quad" and self.landed:
+            return _GROUND_IDLE
+        if self.kind == "rover":
+            return MotionRef(pos_ned_m=np.array([self._hold_pos[0], self._hold_pos[1], 0.0]))
+        return MotionRef(pos_ned_m=self._hold_pos.copy(), yaw_rad=self._hold_yaw)
+
+    def _update_ref_for_mode(self) -> None:
+        """Recompute the reference after a discrete change (mode, target, takeoff)."""
+        if not self.armed:
+            self._set_ref(_GROUND_IDLE)
+            return
+        b = self.mode.behaviour
+        if self._takeoff_z is not None:
+            self._set_ref(MotionRef(pos_ned_m=self._hold_pos.copy(), yaw_rad=self._hold_yaw))
+        elif b is Behaviour.GUIDED:
+            if self._target is None or self._target_timed_out:
+                self._set_ref(self._hold_ref())
+            elif self.kind == "quad" and self.landed:
+                if self.flavour.setpoint_takes_off and self._target_lifts_off(self._target.ref):
+                    self.landed = False
+                    self._flown_since_arm = True
+                    self._no_land_detect_until_s = self.t_s + 3.0
+                    self._set_ref(self._target.ref)
+                else:
+                    self._set_ref(_GROUND_IDLE)
+            else:
+                self._set_ref(self._target.ref)
+        elif b in (Behaviour.LAND, Behaviour.RTL):
+            pass  # recomputed every tick
+        else:
+            self._set_ref(self._hold_ref())
+
+    def _target_lifts_off(self, ref: MotionRef) -> bool:
+        z = float(self.state.pos_ned_m[2])
+        if ref.pos_ned_m is not None:
+            return float(ref.pos_ned_m[2]) < z - 0.3
+        if ref.vel_ned_mps is not None:
+            return float(ref.vel_ned_mps[2]) < -0.1
+        return False
+
+    # -- the tick ---------------------------------------------------------------------------------------
+    def step(self) -> None:
+        """Run the autopilot logic at the current time, then advance the model by one tick."""
+        st = self.model.state
+        if self.armed:
+            self._land_detector(st)
+        if self.armed:
+            self._failsafes(st)
+            self._behaviour_tick(st)
+        if self._ref is not self.last_ref:
+            self.model.command(self._ref)
+            self.last_ref = self._ref
+        self.model.step(self.tick_s)
+        self.tick_index += 1
+
+    def _land_detector(self, st: VehicleState) -> None:
+        if self.kind != "quad":
+            return
+        t = self.t_s
+        if not self.landed:
+            if st.on_ground and t >= self._no_land_detect_until_s and self._takeoff_z is None:
+                self._ground_contact_s += self.tick_s
+                if self._ground_contact_s >= 0.3:
+                    self.landed = True
+                    self._landed_since_s = t
+                    self._rtl_phase = ""
+                    self._set_ref(_GROUND_IDLE)
+                    self.say("Land complete" if self.flavour.name == "ardupilot" else "Landing detected")
+            else:
+                self._ground_contact_s = 0.0
+            return
+        self._ground_contact_s = 0.0
+        pre_s, land_s = self.flavour.disarm_delays_s(self.params)
+        after_landing = self._flown_since_arm and (
+            self.flavour.name == "px4" or self.mode.behaviour in (Behaviour.LAND, Behaviour.RTL)
+        )
+        delay = land_s if after_landing else pre_s
+        if t - self._landed_since_s >= delay:
+            self._do_disarm("Disarming: landed" if after_landing else "Disarming: auto disarm (not flying)")
+
+    def _failsafes(self, st: VehicleState) -> None:
+        t = self.t_s
+        fl = self.flavour
+        if self.mode.behaviour is Behaviour.GUIDED and self._target is not None:
+            age = t - self._target.t_s
+            timeout_s, action = fl.setpoint_loss(self.params)
+            if age > timeout_s and action is not FailsafeAction.NONE:
+                self._failsafe_to(action, "Failsafe: offboard signal lost")
+            elif (
+                not self._target.has_pos
+                and not self._target_timed_out
+                and age > fl.guided_timeout_s(self.params)
+            ):
+                self._target_timed_out = True
+                self._capture_hold()
+                self._update_ref_for_mode()
+        _gcs_id, gcs_timeout_s, gcs_action = fl.gcs_failsafe(self.params)
+        if (
+            gcs_action is not FailsafeAction.NONE
+            and self._gcs_last_s is not None
+            and t - self._gcs_last_s > gcs_timeout_s
+            and self.failsafe != "GCS Failsafe"
+        ):
+            if self.kind == "quad" and self.landed:
+                self._do_disarm("GCS Failsafe: disarming")
+            else:
+                self._failsafe_to(gcs_action, "GCS Failsafe")
+                self.failsafe = "GCS Failsafe"
+        fence = fl.fence(self.params)
+        if fence.enabled and not (self.kind == "quad" and self.landed):
+            outside = self._outside_fence(st.pos_ned_m)
+            if outside and not self._fence_breached:
+                self._fence_breached = True
+                what = "radius" if math.hypot(*st.pos_ned_m[:2]) > fence.radius_m > 0 else "altitude"
+                text = (
+                    f"Fence breached ({what})" if fl.name == "ardupilot" else f"Geofence violation ({what})"
+                )
+                if fence.action in (FailsafeAction.NONE, FailsafeAction.WARN):
+                    self.say(text, MAV_SEVERITY_CRITICAL)
+                else:
+                    self._failsafe_to(fence.action, text)
+            elif not outside and self._fence_breached:
+                self._fence_breached = False
+                self.say("Fence breach cleared" if fl.name == "ardupilot" else "Geofence: back inside")
+
+    def _behaviour_tick(self, st: VehicleState) -> None:
+        pos = st.pos_ned_m
+        if self._takeoff_z is not None:
+            if -float(pos[2]) >= -self._takeoff_z - _REACHED_M:
+                self._takeoff_z = None
+                if self.mode.behaviour is Behaviour.TAKEOFF:
+                    self.say("Takeoff complete")
+                    self._enter_mode(self.flavour.mode_by_name("HOLD"))
+                elif self.mode.behaviour is Behaviour.GUIDED and self._target is None:
+                    self._set_ref(MotionRef(pos_ned_m=self._hold_pos.copy(), yaw_rad=self._hold_yaw))
+            return
+        b = self.mode.behaviour
+        if b is Behaviour.LAND and self.kind == "quad" and not self.landed:
+            self._land_ref(pos)
+        elif b is Behaviour.RTL:
+            self._rtl_tick(st)
+
+    def _land_ref(self, pos: np.ndarray) -> None:
+        alt = -float(pos[2])
+        v_down = self.flavour.land_speed_mps(self.params, alt)
+        k = 1.0
+        vel = np.array([k * (self._hold_pos[0] - pos[0]), k * (self._hold_pos[1] - pos[1]), v_down])
+        self._set_ref(MotionRef(vel_ned_mps=vel, yaw_rad=self._hold_yaw))
+
+    def _rtl_tick(self, st: VehicleState) -> None:
+        pos = st.pos_ned_m
+        if self.kind == "quad" and self.landed:
+            return
+        rtl_alt = self.flavour.rtl_alt_m(self.params)
+        if self._rtl_phase == "climb":
+            if -float(pos[2]) >= rtl_alt - _REACHED_M:
+                self._rtl_phase = "return"
+                self._rtl_alt_m = max(rtl_alt, -float(pos[2]))
+            else:
+                climb = np.array([self._hold_pos[0], self._hold_pos[1], -rtl_alt])
+                if self._ref.pos_ned_m is None or not np.array_equal(self._ref.pos_ned_m, climb):
+                    self._set_ref(MotionRef(pos_ned_m=climb, yaw_rad=self._hold_yaw))
+                return
+        if self._rtl_phase == "return":
+            z = 0.0 if self.kind == "rover" else -self._rtl_alt_m
+            home = np.array([0.0, 0.0, z])
+            if self._ref.pos_ned_m is None or not np.array_equal(self._ref.pos_ned_m, home):
+                self._set_ref(MotionRef(pos_ned_m=home, yaw_rad=self._hold_yaw))
+            speed = float(np.linalg.norm(st.vel_ned_mps))
+            if math.hypot(float(pos[0]), float(pos[1])) < 0.5 and speed < 0.3:
+                if self.kind == "rover":
+                    self._rtl_phase = "done"
+                else:
+                    self._rtl_phase = "land"
+                    self._hold_pos = np.array([0.0, 0.0, pos[2]])
+        if self._rtl_phase == "land":
+            self._land_ref(pos)

@@ -1,0 +1,189 @@
+"""PX4 flavour: custom_mode = main << 16 | sub << 24, parameters in SI units, OFFBOARD semantics.
+
+Main modes: MANUAL 1, ALTCTL 2, POSCTL 3, AUTO 4, ACRO 5, OFFBOARD 6, STABILIZED 7; AUTO sub-modes READY 1,
+TAKEOFF 2, LOITER 3 (HOLD), MISSION 4, RTL 5, LAND 6. OFFBOARD is refused unless setpoints are already
+arriving faster than 2 Hz; losing them for COM_OF_LOSS_T triggers COM_OBL_RC_ACT. NAV_TAKEOFF switches to
+AUTO.TAKEOFF and climbs to MIS_TAKEOFF_ALT (param7, if finite, is an AMSL altitude as in PX4).
+"""
+
+from __future__ import annotations
+
+import math
+
+from sim.autopilot.flavour import (
+    MAV_MODE_FLAG_AUTO_ENABLED,
+    MAV_MODE_FLAG_GUIDED_ENABLED,
+    MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
+    MAV_MODE_FLAG_STABILIZE_ENABLED,
+    MAV_RESULT_DENIED,
+    Behaviour,
+    FailsafeAction,
+    FenceConfig,
+    Flavour,
+    ModeSpec,
+)
+from sim.autopilot.params import ParamSpec, ParamTable
+
+MAV_AUTOPILOT_PX4 = 12
+
+MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = (
+    1,
+    2,
+    3,
+    4,
+    5,
+    6,
+    7,
+)
+SUB_READY, SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 1, 2, 3, 4, 5, 6
+
+
+def px4_custom_mode(main: int, sub: int = 0) -> int:
+    """Heartbeat custom_mode of a PX4 main/sub mode pair."""
+    return (main << 16) | (sub << 24)
+
+
+_M = MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | MAV_MODE_FLAG_STABILIZE_ENABLED
+_A = MAV_MODE_FLAG_AUTO_ENABLED | MAV_MODE_FLAG_GUIDED_ENABLED | MAV_MODE_FLAG_STABILIZE_ENABLED
+_O = MAV_MODE_FLAG_GUIDED_ENABLED | MAV_MODE_FLAG_STABILIZE_ENABLED
+
+PX4_MODES = [
+    ModeSpec("MANUAL", px4_custom_mode(MAIN_MANUAL), Behaviour.MANUAL, True, _M),
+    ModeSpec("ALTCTL", px4_custom_mode(MAIN_ALTCTL), Behaviour.MANUAL, True, _M),
+    ModeSpec("POSCTL", px4_custom_mode(MAIN_POSCTL), Behaviour.MANUAL, True, _M),
+    ModeSpec("HOLD", px4_custom_mode(MAIN_AUTO, SUB_LOITER), Behaviour.HOLD, True, _A),
+    ModeSpec("TAKEOFF", px4_custom_mode(MAIN_AUTO, SUB_TAKEOFF), Behaviour.TAKEOFF, True, _A),
+    ModeSpec("MISSION", px4_custom_mode(MAIN_AUTO, SUB_MISSION), Behaviour.MISSION, True, _A),
+    ModeSpec("RTL", px4_custom_mode(MAIN_AUTO, SUB_RTL), Behaviour.RTL, False, _A),
+    ModeSpec("LAND", px4_custom_mode(MAIN_AUTO, SUB_LAND), Behaviour.LAND, False, _A),
+    ModeSpec("OFFBOARD", px4_custom_mode(MAIN_OFFBOARD), Behaviour.GUIDED, True, _O),
+    ModeSpec("STABILIZED", px4_custom_mode(MAIN_STABILIZED), Behaviour.MANUAL, True, _M),
+    ModeSpec("ACRO", px4_custom_mode(MAIN_ACRO), Behaviour.MANUAL, True, _M),
+]
+
+_COMMON = [
+    ParamSpec("MAV_SYS_ID", 1, True, 1, 250, doc="MAVLink system id"),
+    ParamSpec("COM_OF_LOSS_T", 1.0, False, 0, 60, doc="offboard setpoint loss timeout, s"),
+    ParamSpec("COM_OBL_RC_ACT", 0, True, 0, 7, doc="offboard loss action: 0-2,5 hold, 3 return, 4 land"),
+    ParamSpec("GF_ACTION", 2, True, 0, 5, doc="geofence action: 0 none, 1 warn, 2 hold, 3 return, 5 land"),
+    ParamSpec("GF_MAX_HOR_DIST", 0.0, False, 0, 10000, doc="max horizontal distance from home, m (0 off)"),
+    ParamSpec("GF_MAX_VER_DIST", 0.0, False, 0, 10000, doc="max altitude above home, m (0 off)"),
+    ParamSpec("COM_DISARM_PRFLT", 10.0, False, -1, 20, doc="auto-disarm if not taking off, s (<=0 off)"),
+    ParamSpec("COM_DISARM_LAND", 2.0, False, -1, 20, doc="auto-disarm after landing, s (<0 off)"),
+]
+MC_PARAMS = [
+    *_COMMON,
+    ParamSpec("MPC_XY_VEL_MAX", 12.0, False, 0.1, 20, "max_speed_xy_mps", 1.0, "horizontal speed, m/s"),
+    ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, False, 0.5, 8, "max_speed_up_mps", 1.0, "climb speed, m/s"),
+    ParamSpec("MPC_Z_VEL_MAX_DN", 1.5, False, 0.5, 4, "max_speed_down_mps", 1.0, "descent speed, m/s"),
+    ParamSpec("MPC_ACC_HOR", 3.0, False, 2, 15, "max_accel_xy_mps2", 1.0, "horizontal accel, m/s/s"),
+    ParamSpec("MPC_ACC_UP_MAX", 4.0, False, 2, 15, "max_accel_z_mps2", 1.0, "vertical accel, m/s/s"),
+    ParamSpec(
+        "MPC_YAWRAUTO_MAX", 45.0, False, 5, 360, "max_yaw_rate_radps", math.pi / 180, "yaw rate, deg/s"
+    ),
+    ParamSpec("MIS_TAKEOFF_ALT", 2.5, False, 0, 80, doc="takeoff altitude above home, m"),
+    ParamSpec("MPC_LAND_SPEED", 0.7, False, 0.6, 4, doc="landing descent speed, m/s"),
+    ParamSpec("RTL_RETURN_ALT", 60.0, False, 0, 150, doc="return altitude above home, m"),
+]
+ROVER_PARAMS = [
+    *_COMMON,
+    ParamSpec("RO_SPEED_LIM", 2.0, False, 0.01, 100, "max_speed_mps", 1.0, "speed limit, m/s"),
+    ParamSpec("RO_ACCEL_LIM", 1.0, False, 0.01, 100, "max_accel_mps2", 1.0, "acceleration limit, m/s/s"),
+    ParamSpec(
+        "RO_YAW_RATE_LIM", 120.0, False, 1, 10000, "max_yaw_rate_radps", math.pi / 180, "yaw rate, deg/s"
+    ),
+]
+
+
+def _action(code: int) -> FailsafeAction:
+    return {3: FailsafeAction.RTL, 4: FailsafeAction.LAND}.get(code, FailsafeAction.HOLD)
+
+
+class PX4Flavour(Flavour):
+    """PX4 multicopter (``kind="quad"``) or rover (``kind="rover"``)."""
+
+    name = "px4"
+    mav_autopilot = MAV_AUTOPILOT_PX4
+    arm_denied_result = MAV_RESULT_DENIED
+    sysid_param = "MAV_SYS_ID"
+    takeoff_switches_mode = True
+    setpoint_takes_off = True
+    guided_needs_stream = True
+    takeoff_alt_is_amsl = True
+
+    def _modes(self) -> list[ModeSpec]:
+        if self.kind == "rover":
+            return [m for m in PX4_MODES if m.name not in ("TAKEOFF", "LAND", "ALTCTL", "STABILIZED")]
+        return list(PX4_MODES)
+
+    def param_specs(self) -> list[ParamSpec]:
+        """Multicopter or rover parameter table."""
+        return list(MC_PARAMS if self.kind == "quad" else ROVER_PARAMS)
+
+    @property
+    def initial_mode(self) -> ModeSpec:
+        """AUTO.LOITER (HOLD), as PX4 boots without RC."""
+        return self.mode_by_name("HOLD")
+
+    def decode_do_set_mode(self, param1: float, param2: float, param3: float) -> int | None:
+        """PX4: param1 custom-mode flag, param2 main mode, param3 sub mode."""
+        if not int(param1) & 1:
+            return None
+        main = int(param2)
+        sub = int(param3) if math.isfinite(param3) else 0
+        if main == MAIN_AUTO and sub == 0:
+            sub = SUB_LOITER
+        if main != MAIN_AUTO:
+            sub = 0
+        return px4_custom_mode(main, sub)
+
+    def guided_timeout_s(self, params: ParamTable) -> float:
+        """PX4 follows the last setpoint until the offboard-loss failsafe."""
+        return math.inf
+
+    def setpoint_loss(self, params: ParamTable) -> tuple[float, FailsafeAction]:
+        """COM_OF_LOSS_T and COM_OBL_RC_ACT."""
+        return params.get("COM_OF_LOSS_T"), _action(int(params.get("COM_OBL_RC_ACT")))
+
+    def fence(self, params: ParamTable) -> FenceConfig:
+        """GF_MAX_HOR_DIST / GF_MAX_VER_DIST / GF_ACTION."""
+        code = int(params.get("GF_ACTION"))
+        action = {0: FailsafeAction.NONE, 1: FailsafeAction.WARN}.get(code, _action(code))
+        if code == 5:
+            action = FailsafeAction.LAND
+        hor = params.get("GF_MAX_HOR_DIST")
+        ver = params.get("GF_MAX_VER_DIST") if self.kind == "quad" else 0.0
+        return FenceConfig(
+            enabled=(hor > 0 or ver > 0) and action is not FailsafeAction.NONE,
+            radius_m=hor,
+            alt_max_m=ver,
+            action=action,
+        )
+
+    def takeoff_alt_default_m(self, params: ParamTable) -> float:
+        """MIS_TAKEOFF_ALT."""
+        return params.get("MIS_TAKEOFF_ALT") if "MIS_TAKEOFF_ALT" in params else 0.0
+
+    def land_speed_mps(self, params: ParamTable, alt_m: float) -> float:
+        """MPC_Z_VEL_MAX_DN above 10 m, MPC_LAND_SPEED below."""
+        if alt_m > 10.0:
+            return params.get("MPC_Z_VEL_MAX_DN")
+        return params.get("MPC_LAND_SPEED")
+
+    def rtl_alt_m(self, params: ParamTable) -> float:
+        """RTL_RETURN_ALT (rover: 0)."""
+        return params.get("RTL_RETURN_ALT") if "RTL_RETURN_ALT" in params else 0.0
+
+    def disarm_delays_s(self, params: ParamTable) -> tuple[float, float]:
+        """COM_DISARM_PRFLT and COM_DISARM_LAND."""
+        pre = params.get("COM_DISARM_PRFLT")
+        land = params.get("COM_DISARM_LAND")
+        return (pre if pre > 0 else math.inf), (land if land >= 0 else math.inf)
+
+    def text_prearm(self, reason: str) -> str:
+        """PX4 style."""
+        return f"Arming denied: {reason}"
+
+    def text_mode_change_failed(self, name: str, reason: str) -> str:
+        """PX4 style."""
+        return f"Switching to {name} is currently not available: {reason}"

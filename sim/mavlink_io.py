@@ -1,0 +1,381 @@
+"""The vehicle's MAVLink server over UDP: sockets, peers, parsing, signing, telemetry streams, the loop.
+
+One non-blocking UDP socket bound to ``127.0.0.1:PORT`` (or the host given). Every address that sends a
+datagram becomes a peer and gets the telemetry streams; each ``--out HOST:PORT`` is pushed to as well.
+Each peer has its own parser (pymavlink's ``MAVLink`` used as a pure codec with robust parsing) so a
+truncated datagram from one never corrupts another's. Malformed, truncated, wrong-CRC, unknown and badly
+signed messages are counted and dropped.
+
+One ``selectors`` loop with timeouts, no threads: the realtime clock says how many 10 ms autopilot ticks are
+due; lockstep ticks run only on a MAV_CMD_USER_1 advance request, after which the COMMAND_ACK is sent last.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import selectors
+import signal
+import socket
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from perimeter_mav.geo import GeoOrigin
+from sim.autopilot.core import Autopilot
+from sim.autopilot.flavour import MAV_RESULT_ACCEPTED, MAV_SEVERITY_WARNING
+from sim.autopilot.protocol import (
+    DEFAULT_RATES_HZ,
+    MAV_CMD_LOCKSTEP_ADVANCE,
+    Advance,
+    VehicleProtocol,
+)
+from sim.clock import LockstepClock, RealtimeClock
+from sim.vehicle import VehicleState
+
+Address = tuple[str, int]
+SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01, the MAVLink signing timestamp epoch
+MAX_PEERS = 32
+MAX_CATCHUP_TICKS = 50
+RCVBUF_BYTES = 1 << 20
+
+
+class SigningKeyError(ValueError):
+    """A signing key that is neither 64 hex characters nor a non-empty passphrase."""
+
+
+def signing_key_from_text(text: str) -> bytes:
+    """32-byte MAVLink 2 secret key: 64 hex characters as-is, anything else hashed with SHA-256.
+
+    The SHA-256 of the passphrase is what MAVProxy's ``signing setup PASSPHRASE`` uses.
+    """
+    if not text:
+        raise SigningKeyError("signing key must not be empty")
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text)
+        except ValueError:
+            pass
+    return hashlib.sha256(text.encode("utf-8")).digest()
+
+
+def _signing_state(key: bytes | None) -> mav.MAVLinkSigning:
+    sig = mav.MAVLinkSigning()
+    if key is not None:
+        sig.secret_key = key
+        sig.sign_outgoing = True
+        sig.link_id = 0
+        sig.timestamp = int((time.time() - SIGNING_EPOCH_UNIX_S) * 100_000)
+    return sig
+
+
+def _new_parser(sysid: int, signing: mav.MAVLinkSigning) -> mav.MAVLink:
+    parser = mav.MAVLink(None, srcSystem=sysid, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
+    parser.robust_parsing = True
+    parser.signing = signing
+    return parser
+
+
+def _reset_parser(parser: mav.MAVLink) -> None:
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mav.HEADER_LEN_V1 + 2
+
+
+class TelemetryEncoder:
+    """Packs the protocol's messages into MAVLink 2 frames (sequence numbers, optional signing)."""
+
+    def __init__(self, protocol: VehicleProtocol, *, signing: mav.MAVLinkSigning | None = None):
+        self.protocol = protocol
+        self.mav = mav.MAVLink(None, srcSystem=protocol.sysid, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
+        if signing is not None:
+            self.mav.signing = signing
+
+    def pack(self, msg: mav.MAVLink_message) -> bytes:
+        """One message -> one frame; advances the sequence number as ``MAVLink.send`` would."""
+        self.mav.srcSystem = self.protocol.sysid
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.mav.total_packets_sent += 1
+        return bytes(buf)
+
+    def encode_due(self) -> list[bytes]:
+        """Frames of every stream message due at the current sim time (and queued STATUSTEXTs)."""
+        return [self.pack(m) for m in self.protocol.due_telemetry()]
+
+    def encode_all(self, state: VehicleState | None = None) -> list[bytes]:
+        """Frames of one message of every default stream, built from ``state`` (default: the model's).
+
+        Nothing is sent; ``perimeter-mav bench sim`` uses this to cost telemetry encoding.
+        """
+        self.protocol.state_override = state
+        try:
+            out = []
+            for mid in sorted(DEFAULT_RATES_HZ):
+                m = self.protocol.build(mid)
+                if m is not None:
+                    out.append(self.pack(m))
+            return out
+        finally:
+            self.protocol.state_override = None
+
+
+@dataclass
+class RxCounters:
+    """What arrived and what was dropped."""
+
+    datagrams: int = 0
+    messages: int = 0
+    bad: int = 0  # wrong CRC, bad length, bad prefix, undecodable
+    unknown: int = 0  # unknown message id
+    truncated: int = 0  # datagram ended inside a frame
+    bad_signature: int = 0  # unsigned or wrongly signed while signing is required
+    tx_frames: int = 0
+    tx_errors: int = 0
+
+    def dropped(self) -> int:
+        """All dropped input."""
+        return self.bad + self.unknown + self.truncated + self.bad_signature
+
+
+@dataclass
+class _Peer:
+    parser: mav.MAVLink
+    last_rx_s: float = 0.0
+
+
+@dataclass
+class ServerConfig:
+    """Where to listen and push, and how to sign."""
+
+    bind: Address = ("127.0.0.1", 14560)
+    outs: list[Address] = field(default_factory=list)
+    signing_key: bytes | None = None
+
+
+class VehicleServer:
+    """The UDP MAVLink server and main loop of one simulated vehicle."""
+
+    def __init__(
+        self,
+        protocol: VehicleProtocol,
+        clock: RealtimeClock | LockstepClock,
+        config: ServerConfig,
+    ):
+        self.protocol = protocol
+        self.ap: Autopilot = protocol.ap
+        self.clock = clock
+        self.config = config
+        self.signing = _signing_state(config.signing_key)
+        self.encoder = TelemetryEncoder(protocol, signing=self.signing)
+        self.counters = RxCounters()
+        self.peers: dict[Address, _Peer] = {}
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, RCVBUF_BYTES)
+            self.sock.bind(config.bind)
+        except OSError:
+            self.sock.close()
+            raise
+        self.sock.setblocking(False)
+        self.address: Address = self.sock.getsockname()
+        self._stop = False
+        self._last_sig_warn_s = -math.inf
+        self._sig_dropped_reported = 0
+
+    # -- sending ----------------------------------------------------------------------------------------
+    def _targets(self) -> list[Address]:
+        out = list(self.config.outs)
+        out.extend(a for a in self.peers if a not in out)
+        return out
+
+    def _sendto(self, frames: Iterable[bytes], addrs: Iterable[Address]) -> None:
+        addrs = list(addrs)
+        for buf in frames:
+            for addr in addrs:
+                try:
+                    self.sock.sendto(buf, addr)
+                    self.counters.tx_frames += 1
+                except OSError:
+                    self.counters.tx_errors += 1
+
+    def _emit_due(self) -> None:
+        frames = self.encoder.encode_due()
+        if frames:
+            self._sendto(frames, self._targets())
+
+    # -- receiving --------------------------------------------------------------------------------------
+    def _peer(self, addr: Address) -> _Peer:
+        peer = self.peers.get(addr)
+        if peer is None:
+            if len(self.peers) >= MAX_PEERS:
+                oldest = min(self.peers, key=lambda a: self.peers[a].last_rx_s)
+                del self.peers[oldest]
+            peer = _Peer(_new_parser(self.protocol.sysid, self.signing))
+            self.peers[addr] = peer
+        peer.last_rx_s = time.monotonic()
+        return peer
+
+    def handle_datagram(self, data: bytes, addr: Address) -> None:
+        """Parse one datagram from ``addr`` and act on every valid message in it."""
+        c = self.counters
+        c.datagrams += 1
+        peer = self._peer(addr)
+        parser = peer.parser
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:  # pymavlink raising on input it cannot frame: count and drop, never crash
+            msgs = []
+            c.bad += 1
+        if parser.buf_len() > 0:
+            c.truncated += 1
+        _reset_parser(parser)
+        for msg in msgs:
+            if isinstance(msg, mav.MAVLink_bad_data):
+                reason = getattr(msg, "reason", "")
+                if "signature" in reason.lower():
+                    c.bad_signature += 1
+                else:
+                    c.bad += 1
+                continue
+            if isinstance(msg, mav.MAVLink_unknown) or msg.get_type().startswith("UNKNOWN"):
+                c.unknown += 1
+                continue
+            c.messages += 1
+            self._dispatch(msg, addr)
+        self._maybe_warn_signing()
+
+    def _maybe_warn_signing(self) -> None:
+        dropped = self.counters.bad_signature
+        if dropped == self._sig_dropped_reported or self.ap.t_s - self._last_sig_warn_s < 5.0:
+            return
+        self._last_sig_warn_s = self.ap.t_s
+        self._sig_dropped_reported = dropped
+        self.ap.say(f"Signing required: dropped {dropped} unsigned/bad-signature msgs", MAV_SEVERITY_WARNING)
+        frames = [self.encoder.pack(m) for m in self.protocol.drain_statustexts()]
+        self._sendto(frames, self._targets())
+
+    def _dispatch(self, msg: mav.MAVLink_message, addr: Address) -> None:
+        replies, advance = self.protocol.handle(msg)
+        for r in replies:
+            self._sendto([self.encoder.pack(r.msg)], self._targets() if r.to_all else [addr])
+        if advance is not None:
+            self._advance(advance, addr)
+
+    def _advance(self, adv: Advance, addr: Address) -> None:
+        assert isinstance(self.clock, LockstepClock)
+        self.clock.grant(adv.ticks)
+        while self.clock.take():
+            self.tick()
+        ack = mav.MAVLink_command_ack_message(
+            MAV_CMD_LOCKSTEP_ADVANCE,
+            MAV_RESULT_ACCEPTED,
+            0,
+            round(self.ap.t_s * 1000.0),
+            adv.target_system,
+            adv.target_component,
+        )
+        self._sendto([self.encoder.pack(ack)], [addr])
+
+    def tick(self) -> None:
+        """One autopilot tick, then the telemetry that came due."""
+        self.ap.step()
+        self._emit_due()
+
+    def _drain_socket(self, budget: int = 512) -> None:
+        for _ in range(budget):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                self.counters.tx_errors += 1  # e.g. ICMP errors surfacing on recv
+                return
+            self.handle_datagram(data, addr)
+
+    # -- the loop ---------------------------------------------------------------------------------------
+    def request_stop(self, *_: object) -> None:
+        """Ask the loop to end (signal handler)."""
+        self._stop = True
+
+    def run(self, *, install_signals: bool = True) -> int:
+        """Serve until SIGINT/SIGTERM; returns the exit code (0)."""
+        sel = selectors.DefaultSelector()
+        wake_r, wake_w = socket.socketpair()
+        wake_r.setblocking(False)
+        wake_w.setblocking(False)
+        old_handlers = {}
+        old_wakeup = -1
+        if install_signals:
+            old_wakeup = signal.set_wakeup_fd(wake_w.fileno())
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                old_handlers[sig] = signal.signal(sig, self.request_stop)
+        sel.register(self.sock, selectors.EVENT_READ, "sock")
+        sel.register(wake_r, selectors.EVENT_READ, "wake")
+        try:
+            self._emit_due()  # telemetry due at t = 0 (to --out listeners)
+            while not self._stop:
+                timeout = self._run_due_ticks()
+                for key, _ in sel.select(timeout):
+                    if key.data == "sock":
+                        self._drain_socket()
+                    else:
+                        try:
+                            while wake_r.recv(512):
+                                pass
+                        except (BlockingIOError, InterruptedError):
+                            pass
+        finally:
+            if install_signals:
+                signal.set_wakeup_fd(old_wakeup)
+                for sig, h in old_handlers.items():
+                    signal.signal(sig, h)
+            sel.close()
+            wake_r.close()
+            wake_w.close()
+            self.sock.close()
+        return 0
+
+    def _run_due_ticks(self) -> float:
+        """Run the realtime ticks that are due; return the select timeout in wall seconds."""
+        clock = self.clock
+        if isinstance(clock, LockstepClock):
+            return 0.5
+        tick_s = self.ap.tick_s
+        target_ticks = math.floor(clock.target_sim_s() / tick_s + 1e-9)
+        behind = target_ticks - self.ap.tick_index
+        if behind > 2 * MAX_CATCHUP_TICKS:
+            clock.rebase(self.ap.t_s)  # the CPU cannot keep up: slip instead of bursting
+            behind = 1
+        for _ in range(min(behind, MAX_CATCHUP_TICKS)):
+            self.tick()
+            if self._stop:
+                break
+        return clock.wall_delay_s((self.ap.tick_index + 1) * tick_s)
+
+
+def build_stack(
+    model: object,
+    *,
+    autopilot: str,
+    home: GeoOrigin,
+    instance: int = 0,
+    lockstep: bool = False,
+    params: dict[str, float] | None = None,
+    sysid: int | None = None,
+) -> VehicleProtocol:
+    """Wire a vehicle model into an autopilot flavour and its MAVLink protocol (no sockets)."""
+    from sim.autopilot.ardupilot import ArduPilotFlavour
+    from sim.autopilot.px4 import PX4Flavour
+
+    kind = model.kind  # type: ignore[attr-defined]
+    flavour = ArduPilotFlavour(kind) if autopilot == "ardupilot" else PX4Flavour(kind)
+    ap = Autopilot(flavour, model)  # type: ignore[arg-type]
+    if sysid is not None:
+        ap.set_param(flavour.sysid_param, sysid)
+    for name, value in (params or {}).items():
+        ap.set_param(name, value)
+    return VehicleProtocol(ap, home, instance=instance, lockstep=lockstep)
