@@ -33,7 +33,7 @@ from numba import njit, prange
 HALF_PI = 0.5 * math.pi
 TWO_PI = 2.0 * math.pi
 _U_TOL = 4e-16
-_STEP_TOL = 1e-7  # a Newton step this small leaves an error ~C*1e-14 after it
+_STEP_TOL = 1e-9  # relative to the smallest feature scale, min(u, sin phi): see solve_one
 _MAX_ITER = 60
 
 # Outcome flags returned with each solution.
@@ -107,8 +107,9 @@ def solve_one(psi, phi, r, R, nu):  # type: ignore[no-untyped-def]
         if not (lo < u < hi):
             u = 0.5 * (lo + hi)
         # Bracketed Newton: the bracket [lo, hi] always holds the sign change of h; a step leaving it,
-        # or taken where h is not decreasing, is replaced by bisection. Newton converges quadratically,
-        # so once a step is below _STEP_TOL the next error is below rounding: apply it and stop.
+        # or taken where h is not decreasing, is replaced by bisection. Newton converges quadratically with
+        # a constant ~ 1 / (the smallest feature scale of h): u itself, and sin(phi) (the width of the kink of
+        # f_D at theta = 0, pi). A step below _STEP_TOL times that scale leaves an error far below rounding.
         for _ in range(_MAX_ITER):
             h, dh = _h(u, spsi, cpsi, cphi, sphi, rr, nu)
             if h > 0.0:
@@ -123,7 +124,7 @@ def solve_one(psi, phi, r, R, nu):  # type: ignore[no-untyped-def]
                 if hi - lo <= _U_TOL:
                     u = u_new
                     break
-            elif abs(u_new - u) <= _STEP_TOL:
+            elif abs(u_new - u) <= _STEP_TOL * min(u_new, sphi):
                 u = u_new
                 break
             u = u_new

@@ -1,7 +1,8 @@
 """The first-order game: both players as point particles under perfect control (paper, section II).
 
 Each step of ``dt`` both players first choose an aim point on the base circle (their policies, by default
-the optimal breaching point of Algorithm 3), then the defender moves ``dl = v_D dt`` along the great circle
+the optimal breaching point of Algorithm 3 with the dispersal rules of :mod:`perimeter_mav.game.dispersal`),
+then the defender moves ``dl = v_D dt`` along the great circle
 toward its aim (or by eq. (9), Algorithm 1) and the intruder ``dl' = v_A dt`` straight toward its aim
 (Algorithm 2).
 
@@ -35,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perimeter_mav.game.breaching import optimal_breaching
+from perimeter_mav.game.dispersal import DefenderHedge, SideHysteresis
 from perimeter_mav.game.errors import GameInputError
 from perimeter_mav.game.frames import (
     defender_position,
@@ -56,19 +58,33 @@ class AimPolicy(Protocol):
         """Absolute azimuth (rad) of the aim point on the base circle, or ``None`` to stay put."""
 
 
+class _Rule(Protocol):
+    def choose(self, psi: float, phi: float, r: float, R: float, nu: float, v_D: float = 1.0) -> float: ...
+
+
 @dataclass(slots=True)
 class OptimalAim:
-    """Both players' optimal policy: aim at the optimal breaching point (no dispersal hysteresis)."""
+    """A player's optimal policy: aim at the optimal breaching point.
+
+    ``rule`` is the dispersal rule of :mod:`perimeter_mav.game.dispersal` (``DefenderHedge`` for the
+    defender, ``SideHysteresis`` for the intruder); ``None`` takes the raw global maximum every tick, which
+    chatters about ``psi = 0``.
+    """
 
     R: float
     nu: float
+    rule: _Rule | None = None
 
     def aim_azimuth(self, defender_pos_g_m: FloatArray, intruder_pos_g_m: FloatArray) -> float | None:
         """Absolute azimuth of the optimal breaching point, ``None`` once the game is decided."""
         cfg = relative_config(defender_pos_g_m, intruder_pos_g_m)
         if not (cfg.phi_rad > 0.0 or abs(cfg.psi_rad) > 0.0):
             return None
-        theta, _ = optimal_breaching(cfg.psi_rad, cfg.phi_rad, cfg.r_m, self.R, self.nu)
+        r = max(cfg.r_m, self.R * (1.0 + 1e-12))  # on the perimeter itself the breaching point is A
+        if self.rule is None:
+            theta, _ = optimal_breaching(cfg.psi_rad, cfg.phi_rad, r, self.R, self.nu)
+        else:
+            theta = self.rule.choose(cfg.psi_rad, cfg.phi_rad, r, self.R, self.nu)
         return cfg.psi_defender_rad + theta
 
 
@@ -260,8 +276,8 @@ def play_point_game(
 ) -> PointGameResult:
     """Play one first-order game to its terminal event. Pure: same inputs, same result."""
     nu = cfg.nu_effective
-    defender_policy = defender_policy or OptimalAim(cfg.R, nu)
-    intruder_policy = intruder_policy or OptimalAim(cfg.R, nu)
+    defender_policy = defender_policy or OptimalAim(cfg.R, nu, DefenderHedge())
+    intruder_policy = intruder_policy or OptimalAim(cfg.R, nu, SideHysteresis())
     d = defender_position(cfg.psi_defender0, cfg.phi0, cfg.R)
     a = intruder_position(cfg.psi_defender0 + cfg.psi0, cfg.r0)
     t = 0.0
@@ -270,9 +286,11 @@ def play_point_game(
     ds: list[FloatArray] = [d]
     as_: list[FloatArray] = [a]
     aims: list[float] = []
+    terminal: EventName | None = None
     if d[2] <= 0.0:
         events["defender_base"] = EventRecord(0.0, d, a)
-    terminal: EventName | None = None
+        if cfg.end_on_defender_base:
+            terminal = "defender_base"
     t_limit = cfg.t_limit_s
     while terminal is None:
         aim_d = defender_policy.aim_azimuth(d, a)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from perimeter_mav.game.dispersal import DefenderHedge, SideHysteresis
 from perimeter_mav.game.errors import GameInputError
 from perimeter_mav.game.frames import relative_config
+from perimeter_mav.game.pointgame import OptimalAim
 from perimeter_mav.strategy.base import (
     Command,
     FloatArray,
@@ -37,21 +38,26 @@ def _game_decided(defender_pos_g_m: FloatArray, intruder_pos_g_m: FloatArray) ->
 @dataclass(slots=True)
 class _OptimalAim:
     params: GameParams
-    hysteresis: SideHysteresis | DefenderHedge = field(init=False)
+    policy: OptimalAim = field(init=False)
 
     def __post_init__(self) -> None:
-        rule = DefenderHedge if getattr(self, "role", "intruder") == "defender" else SideHysteresis
-        self.hysteresis = rule(margin_s=self.params.dispersal_margin_s)
+        margin = self.params.dispersal_margin_s
+        rule = (
+            DefenderHedge(margin)
+            if getattr(self, "role", "intruder") == "defender"
+            else SideHysteresis(margin)
+        )
+        self.policy = OptimalAim(self.params.R, self.params.nu, rule)
+
+    @property
+    def hysteresis(self) -> DefenderHedge | SideHysteresis:
+        """The dispersal rule in use (its counters tell how often it acted)."""
+        rule = self.policy.rule
+        assert isinstance(rule, DefenderHedge | SideHysteresis)
+        return rule
 
     def aim_azimuth(self, defender_pos_g_m: FloatArray, intruder_pos_g_m: FloatArray) -> float | None:
-        cfg = relative_config(defender_pos_g_m, intruder_pos_g_m)
-        if not (cfg.phi_rad > 0.0 or abs(cfg.psi_rad) > 0.0):
-            return None
-        r = max(cfg.r_m, self.params.R * (1.0 + 1e-12))  # on the perimeter the breaching point is A itself
-        theta = self.hysteresis.choose(
-            cfg.psi_rad, cfg.phi_rad, r, self.params.R, self.params.nu, self.params.v_D
-        )
-        return cfg.psi_defender_rad + theta
+        return self.policy.aim_azimuth(defender_pos_g_m, intruder_pos_g_m)
 
 
 @dataclass(slots=True)

@@ -1,10 +1,11 @@
 """An independent brute-force maximiser of the payoff, for checking the solvers.
 
-It shares no formula with the solver: positions are built as 3-D vectors, the defender's target time is the
-central angle between the two unit vectors (atan2 of cross and dot products), the intruder's the Euclidean
-norm, the payoff is maximised over a dense grid on the *whole* visible arc (both sides), and the best grid
-cell is refined with Brent's method on the payoff's complex-step derivative (exact to rounding), falling back
-to a golden-section search on the payoff itself where the derivative has no sign change (kinks).
+It shares no formula with the solver: positions are built as 3-D vectors, the defender's target time is
+the central angle between the two unit vectors (atan2 of cross and dot products), the intruder's the law of
+cosines (half-angle form, exact near ``r = R``); the payoff is maximised over a dense grid on the *whole*
+visible arc (both sides), and the best grid cell is refined with Brent's method on the payoff's complex-step
+derivative (exact to rounding), falling back to a golden-section search on the payoff itself where the
+derivative has no sign change (kinks).
 """
 
 from __future__ import annotations
@@ -23,9 +24,8 @@ def _payoff_complex(theta, psi, phi, r, R, v_D, v_A):
     cross = np.array([d[1] * b[2] - d[2] * b[1], d[2] * b[0] - d[0] * b[2], d[0] * b[1] - d[1] * b[0]])
     cross_norm = np.sqrt(cross[0] ** 2 + cross[1] ** 2 + cross[2] ** 2)
     gamma = np.arctan2(cross_norm.real, dot.real) + 1j * _arctan2_im(cross_norm, dot)
-    a = np.array([r * math.cos(psi), r * math.sin(psi), 0.0])
-    diff = R * b - a
-    dist = np.sqrt(diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2)
+    # Law of cosines in half-angle form (no cancellation when r -> R): |AB|^2 = (r-R)^2 + 4rR sin^2(.../2)
+    dist = np.sqrt((r - R) ** 2 + 4.0 * r * R * np.sin(0.5 * (theta - psi)) ** 2)
     return R * gamma / v_D - dist / v_A
 
 
@@ -54,8 +54,7 @@ def brute_force(psi, phi, r, R, nu, n_grid=4001):
     )
     b = np.stack([np.cos(thetas), np.sin(thetas), np.zeros_like(thetas)])
     gamma = np.arctan2(np.linalg.norm(np.cross(d.T, b.T), axis=1), np.sum(d * b, axis=0))
-    a_vec = np.array([r * math.cos(psi), r * math.sin(psi), 0.0])
-    dist = np.linalg.norm(R * b.T - a_vec, axis=1)
+    dist = np.sqrt((r - R) ** 2 + 4.0 * r * R * np.sin(0.5 * (thetas - psi)) ** 2)
     p = R * gamma / v_D - dist / v_A
     k = int(np.argmax(p))
     lo = thetas[max(k - 1, 0)]

@@ -1,0 +1,57 @@
+"""The perimeter-mav CLI as a user runs it: a real subprocess."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from perimeter_mav.game import solve
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "perimeter_mav.cli", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_solve_json_has_the_contract_keys():
+    phi = 0.3 * math.pi
+    out = run("solve", "--psi", "0.9", "--phi", repr(phi), "--r", "20", "--R", "10", "--nu", "1", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    for key in ("theta", "beta", "tau_defender", "tau_intruder", "payoff"):
+        assert isinstance(data[key], float)
+    ref = solve(0.9, phi, 20.0, 10.0, 1.0)
+    assert data["theta"] == ref.theta_rad
+    assert data["payoff"] == pytest.approx(data["tau_defender"] - data["tau_intruder"])
+
+
+def test_solve_human_output_and_vd():
+    out = run("solve", "--psi", "-0.9", "--phi", "0.5", "--r", "30", "--R", "10", "--nu", "0.5", "--vd", "2")
+    assert out.returncode == 0
+    assert "theta*" in out.stdout and "payoff" in out.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["solve", "--psi", "0.9", "--phi", "0.5", "--r", "5", "--R", "10", "--nu", "1"], "r=5.0"),
+        (["solve", "--psi", "0.9", "--phi", "0.5", "--r", "20", "--R", "10", "--nu", "1.5"], "nu"),
+        (["solve", "--psi", "nan", "--phi", "0.5", "--r", "20", "--R", "10", "--nu", "1"], "--psi"),
+        (["solve", "--psi", "x", "--phi", "0.5", "--r", "20", "--R", "10", "--nu", "1"], "--psi"),
+        (["solve", "--psi", "0.9"], "required"),
+        (["frobnicate"], "invalid choice"),
+    ],
+)
+def test_bad_arguments_one_line_exit_2_no_traceback(args, needle):
+    out = run(*args)
+    assert out.returncode == 2
+    assert out.stdout == ""
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in out.stderr
