@@ -141,6 +141,9 @@ def _make_model(args: argparse.Namespace) -> object:
         raise CliError(f"the physics model sim.models is not available ({exc})") from exc
     try:
         model = make_vehicle(args.vehicle, airframe=args.airframe, physics_hz=args.physics_hz, seed=args.seed)
+        # compile/load the jitted step on a throwaway instance so the first tick after "ready" is fast
+        warm = make_vehicle(args.vehicle, airframe=args.airframe, physics_hz=args.physics_hz, seed=args.seed)
+        warm.step(warm.physics_dt_s)
     except (KeyError, ValueError, OSError) as exc:
         raise CliError(f"cannot build the {args.vehicle} model: {exc}") from exc
     return model

@@ -246,6 +246,8 @@ class VehicleServer:
                 continue
             c.messages += 1
             self._dispatch(msg, addr)
+        self.protocol.rx_dropped = c.dropped()
+        self.protocol.rx_bad_signature = c.bad_signature
         self._maybe_warn_signing()
 
     def _maybe_warn_signing(self) -> None:

@@ -226,6 +226,9 @@ class VehicleProtocol:
         self.mav_type = mav.MAV_TYPE_QUADROTOR if autopilot.kind == "quad" else mav.MAV_TYPE_GROUND_ROVER
         self.counters: dict[str, int] = {"ignored_target": 0, "commands": 0, "setpoints": 0}
         self.state_override: VehicleState | None = None
+        #: set by the I/O layer: dropped input (SYS_STATUS errors_comm), bad signatures (errors_count1)
+        self.rx_dropped = 0
+        self.rx_bad_signature = 0
         self._build_map = self._builders()
 
     def _st(self) -> VehicleState:
@@ -606,7 +609,10 @@ class VehicleProtocol:
         )
 
     def sys_status(self) -> mav.MAVLink_message:
-        """SYS_STATUS with sensor bits (geofence present; enabled when on; healthy unless breached)."""
+        """SYS_STATUS with sensor bits (geofence present; enabled when on; healthy unless breached).
+
+        errors_comm counts dropped input datagrams/frames, errors_count1 the badly signed ones.
+        """
         ap = self.ap
         present = _SENSORS | mav.MAV_SYS_STATUS_GEOFENCE
         enabled = _SENSORS
@@ -621,7 +627,19 @@ class VehicleProtocol:
             health &= ~mav.MAV_SYS_STATUS_PREARM_CHECK
         volts, amps, remaining = self._battery()
         return mav.MAVLink_sys_status_message(
-            present, enabled, health, 250, round(volts * 1000), round(amps * 100), remaining, 0, 0, 0, 0, 0, 0
+            present,
+            enabled,
+            health,
+            250,
+            round(volts * 1000),
+            round(amps * 100),
+            remaining,
+            0,
+            min(self.rx_dropped, 65535),
+            min(self.rx_bad_signature, 65535),
+            0,
+            0,
+            0,
         )
 
     def _battery(self) -> tuple[float, float, int]:

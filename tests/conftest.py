@@ -1,0 +1,204 @@
+"""Shared fixtures: free loopback ports, perimeter-sim processes that are always stopped, a lockstep link.
+
+Every process a test starts runs in its own process group and is stopped (SIGTERM, then SIGKILL of the
+group) in a ``finally``; everything binds 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import selectors
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def free_tcp_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def stop_process_group(proc: subprocess.Popen, timeout_s: float = 5.0) -> int | None:
+    """SIGTERM the process group of ``proc``, wait, then SIGKILL it; returns the exit code."""
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout_s)
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(proc.pid, signal.SIGKILL)  # leftover children of the group
+    try:
+        return proc.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        return None
+
+
+class SimProcess:
+    """A running ``python -m sim`` (the perimeter-sim entry point) on a free loopback port."""
+
+    def __init__(self, *args: str, port: int | None = None, ready_timeout_s: float = 60.0):
+        self.port = port if port is not None else free_udp_port()
+        self.args = ["--port", str(self.port), *args]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "sim", *self.args],
+            cwd=REPO,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        self.ready_line = self._read_ready(ready_timeout_s)
+
+    def _read_ready(self, timeout_s: float) -> str:
+        sel = selectors.DefaultSelector()
+        assert self.proc.stdout is not None
+        sel.register(self.proc.stdout, selectors.EVENT_READ)
+        deadline = time.monotonic() + timeout_s
+        try:
+            while time.monotonic() < deadline:
+                if sel.select(0.2):
+                    line = self.proc.stdout.readline()
+                    if line.startswith("perimeter-sim ready:"):
+                        return line.strip()
+                    if not line and self.proc.poll() is not None:
+                        break
+        finally:
+            sel.close()
+        err = self.proc.stderr.read() if self.proc.poll() is not None and self.proc.stderr else ""
+        stop_process_group(self.proc)
+        raise RuntimeError(f"perimeter-sim {self.args} not ready: rc={self.proc.returncode} {err.strip()}")
+
+    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 5.0) -> int | None:
+        """Send ``sig`` to the process, wait for it; SIGKILL the group if it hangs."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                return self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                pass
+        return stop_process_group(self.proc)
+
+
+@pytest.fixture
+def start_sim() -> Iterator:
+    """Factory: ``start_sim("--autopilot", "px4", ...)`` -> SimProcess; all are stopped at teardown."""
+    procs: list[SimProcess] = []
+
+    def _start(*args: str, port: int | None = None) -> SimProcess:
+        sp = SimProcess(*args, port=port)
+        procs.append(sp)
+        return sp
+
+    try:
+        yield _start
+    finally:
+        for sp in procs:
+            stop_process_group(sp.proc)
+            for stream in (sp.proc.stdout, sp.proc.stderr):
+                if stream is not None:
+                    stream.close()
+
+
+class LockstepLink:
+    """A minimal client of the lockstep protocol over a raw UDP socket and pymavlink's codec."""
+
+    def __init__(self, port: int, *, sysid: int = 1, src_system: int = 255, signing_key: bytes | None = None):
+        from pymavlink.dialects.v20 import ardupilotmega as mav
+
+        self.mav_mod = mav
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(10.0)
+        self.addr = ("127.0.0.1", port)
+        self.sysid = sysid
+        self.mav = mav.MAVLink(None, srcSystem=src_system, srcComponent=190)
+        self.mav.robust_parsing = True
+        if signing_key is not None:
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
+        self.raw: list[bytes] = []
+
+    def send(self, msg) -> None:
+        """Pack and send one message."""
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.sock.sendto(buf, self.addr)
+
+    def send_raw(self, data: bytes) -> None:
+        """Send raw bytes (garbage tests)."""
+        self.sock.sendto(data, self.addr)
+
+    def recv_all(self, until=None, timeout_s: float = 10.0) -> list:
+        """Receive messages until ``until(msg)`` is true (returns all including that one)."""
+        out = []
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.sock.settimeout(max(0.01, deadline - time.monotonic()))
+            try:
+                data, _ = self.sock.recvfrom(65535)
+            except TimeoutError:
+                break
+            self.raw.append(data)
+            for m in self.mav.parse_buffer(data) or []:
+                out.append(m)
+                if until is not None and until(m):
+                    return out
+        if until is not None:
+            raise TimeoutError(f"no matching message within {timeout_s} s ({len(out)} received)")
+        return out
+
+    def command(self, command: int, *params: float) -> tuple[object, list]:
+        """COMMAND_LONG; returns (ack, messages received up to it)."""
+        p = [*params, *([0.0] * (7 - len(params)))]
+        self.send(self.mav_mod.MAVLink_command_long_message(self.sysid, 1, command, 0, *p))
+        msgs = self.recv_all(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command)
+        return msgs[-1], msgs
+
+    def advance(self, dt_s: float) -> list:
+        """Lockstep advance; returns the telemetry of the interval (the ACK is the last element)."""
+        ack, msgs = self.command(31010, dt_s)
+        assert ack.result == 0, ack
+        return msgs
+
+    def close(self) -> None:
+        """Close the socket."""
+        self.sock.close()
+
+
+@pytest.fixture
+def lockstep_link() -> Iterator:
+    """Factory of :class:`LockstepLink` objects, closed at teardown."""
+    links: list[LockstepLink] = []
+
+    def _make(port: int, **kw) -> LockstepLink:
+        link = LockstepLink(port, **kw)
+        links.append(link)
+        return link
+
+    try:
+        yield _make
+    finally:
+        for link in links:
+            link.close()
