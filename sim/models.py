@@ -13,6 +13,7 @@ import math
 import numba
 import numpy as np
 
+import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
 from sim.control.position import (
     F_ACC,
     F_POS,
@@ -27,6 +28,7 @@ from sim.control.position import (
     L_YAW_RATE,
     N_S,
     S_ACC,
+    S_JERK,
     S_POS,
     S_VEL,
     S_YAW,
@@ -115,11 +117,14 @@ _QUAD_LIMIT_INDEX = {
 }
 _ROVER_LIMIT_INDEX = {"max_speed_mps": RP_VMAX, "max_accel_mps2": RP_AMAX, "max_yaw_rate_radps": RP_RMAX}
 
-# quad run-output vector: on_ground flag, battery_v, kinematic acceleration (3)
+LAND_PUSH_M = 0.2  # landing: position-error bias below the ground, m
+
+# quad run-output vector: on_ground flag, battery_v, kinematic acceleration (3), landed latch
 _O_GROUND = 0
 _O_BATT_V = 1
 _O_ACC = 2
-_N_O = 5
+_O_LANDED = 5
+_N_O = 6
 
 
 @numba.njit(cache=True)
@@ -161,27 +166,47 @@ def quad_run(
     tmp = work[4]
     ctrl_dt = dt_s * ctrl_every
     on_ground = out[_O_GROUND] > 0.5
+    touched = on_ground  # ground contact in any physics step since the last controller tick
     for _ in range(n_steps):
         if counter[0] % ctrl_every == 0:
             if armed:
                 shaper_step(s, lim, ctrl_dt)
-                if on_ground and s[S_POS + 2] >= 0.0:
-                    # landed with the reference on the ground: spool down to idle (land-complete)
+                ground_target = s[F_POS] > 0.5 and s[T_POS + 2] >= 0.0
+                if touched and (ground_target or s[S_POS + 2] >= 0.0):
+                    out[_O_LANDED] = 1.0
+                if out[_O_LANDED] > 0.5 and not (ground_target or s[S_POS + 2] >= 0.0):
+                    out[_O_LANDED] = 0.0  # a target above the ground: take off again
+                if out[_O_LANDED] > 0.5:
+                    # land complete: the reference rests on the ground and the rotors spool down to idle
+                    s[S_POS + 2] = 0.0
+                    s[S_VEL + 2] = 0.0
+                    s[S_ACC + 2] = 0.0
+                    s[S_JERK + 2] = 0.0
                     for i in range(4):
                         w_cmd[i] = p[P_W_MIN]
+                elif s[S_POS + 2] >= 0.0:
+                    # landing: the reference sits on the ground; aim LAND_PUSH_M below it so the vehicle
+                    # touches down (at about kp/kv * LAND_PUSH_M m/s) instead of hovering just above
+                    s[S_POS + 2] = LAND_PUSH_M
+                    so3_control(x, s, g, p, fm)
+                    s[S_POS + 2] = 0.0
+                    mix(fm, p, w_cmd)
                 else:
                     so3_control(x, s, g, p, fm)
                     mix(fm, p, w_cmd)
             else:
                 shaper_reset(s, x[0:3], _yaw_of(x), True)
+                out[_O_LANDED] = 1.0 if on_ground else 0.0
                 for i in range(4):
                     w_cmd[i] = 0.0
+            touched = False
         counter[0] += 1
         vn = x[3]
         ve = x[4]
         vd = x[5]
         rk4_step(x, w_cmd, p, dt_s, k1, k2, k3, k4, tmp)
         on_ground = ground_contact(x)
+        touched = touched or on_ground
         out[_O_BATT_V] = battery_update(x, p, dt_s)
         out[_O_ACC] = (x[3] - vn) / dt_s
         out[_O_ACC + 1] = (x[4] - ve) / dt_s
@@ -276,6 +301,10 @@ class QuadModel:
             max_yaw_rate_radps=airframe.max_yaw_rate_radps,
             shaper_kpos_xy_per_s=airframe.shaper_kpos_xy_per_s,
             shaper_kpos_z_per_s=airframe.shaper_kpos_z_per_s,
+            shaper_kvel_per_s=airframe.shaper_kvel_per_s,
+            max_jerk_xy_mps3=airframe.max_jerk_xy_mps3,
+            max_jerk_z_mps3=airframe.max_jerk_z_mps3,
+            max_yaw_accel_radps2=airframe.max_yaw_accel_radps2,
         )
         self._counter = np.zeros(1, dtype=np.int64)
         self._s = np.zeros(N_S)
@@ -376,7 +405,12 @@ class QuadModel:
         if pos is not None:
             s[T_POS : T_POS + 3] = pos
             s[T_POS + 2] = min(s[T_POS + 2], 0.0)
-        s[T_VEL : T_VEL + 3] = 0.0 if vel is None else vel
+        if vel is not None:
+            s[T_VEL : T_VEL + 3] = vel
+        elif acc is not None and pos is None:
+            s[T_VEL : T_VEL + 3] = s[S_VEL : S_VEL + 3]  # acceleration only: integrate from here
+        else:
+            s[T_VEL : T_VEL + 3] = 0.0
         s[T_ACC : T_ACC + 3] = 0.0 if acc is None else acc
         if pos is None and vel is None and acc is None:
             s[F_VEL] = 1.0  # brake to a stop, then hold the reference position

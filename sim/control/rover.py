@@ -19,6 +19,7 @@ import math
 import numba
 import numpy as np
 
+import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
 from sim.control.position import STOP_ACCEL_FRACTION, sqrt_profile, wrap_pi
 from sim.dynamics.rover import R_E, R_N, R_YAW, RP_AMAX, RP_ARRIVE, RP_K_HEADING, RP_K_POS, RP_RMAX, RP_VMAX
 

@@ -8,12 +8,13 @@ NED, as there), with Mellinger & Kumar 2011's yaw handling. With ``e_p = p - p_r
 - ``b3_d = -A / |A|``, collective thrust ``f = -A . R e3`` (>= 0),
 - ``b1_c = (cos psi_r, sin psi_r, 0)``, ``b2_d = b3_d x b1_c / |.|``, ``b1_d = b2_d x b3_d``,
   ``R_d = [b1_d b2_d b3_d]``,
-- ``e_R = (R_d^T R - R^T R_d)^vee / 2``, ``e_W = W - R^T (0, 0, psi_r')`` (the desired rate keeps only
-  the yaw-rate feed-forward; the trajectory's jerk terms are neglected),
-- ``M = -K_R e_R - K_W e_W + W x J W``.
+- ``e_R = (R_d^T R - R^T R_d)^vee / 2``, ``e_W = W - R^T w_d`` with the desired angular velocity
+  ``w_d = (m/f)(j . b2_d) b1_d - (m/f)(j . b1_d) b2_d + psi_r' e3`` from the reference jerk ``j``
+  (Mellinger & Kumar's ``h_omega``) and yaw rate; angular-acceleration feed-forward is neglected,
+- ``M = -K_R e_R - K_W e_W + W x J W + (0, 0, J_zz psi_r'')`` (yaw-acceleration feed-forward).
 
 The mixer inverts the allocation matrix (``[w_i^2] = A^-1 [f, M]``); if a rotor would leave
-``[w_min, w_max]`` the yaw moment is dropped first, then each rotor is clamped.
+``[w_min, w_max]`` the yaw moment is scaled down first, then each rotor is clamped.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ import math
 import numba
 import numpy as np
 
-from sim.control.position import S_ACC, S_POS, S_VEL, S_YAW, S_YAW_RATE
+import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
+from sim.control.position import S_ACC, S_JERK, S_POS, S_VEL, S_YAW, S_YAW_ACC, S_YAW_RATE
 from sim.dynamics.quadrotor import (
     P_DRAG_XY,
     P_DRAG_Z,
@@ -151,42 +153,62 @@ def so3_control(x: np.ndarray, s: np.ndarray, g: np.ndarray, p: np.ndarray, fm: 
     ery = 0.5 * (e02 - e20)
     erz = 0.5 * (e10 - e01)
 
-    yr = s[S_YAW_RATE]
+    # desired angular velocity (NED): tilt rates from the reference jerk (Mellinger & Kumar's h_omega,
+    # d/dt of -f b3 / m = j) plus the yaw rate about the vertical
+    wdx = 0.0
+    wdy = 0.0
+    if fm[0] > 1e-6:
+        jn = s[S_JERK]
+        je = s[S_JERK + 1]
+        jd = s[S_JERK + 2]
+        h = m / fm[0]
+        om1 = h * (jn * b2x + je * b2y + jd * b2z)  # about b1d
+        om2 = -h * (jn * b1x + je * b1y + jd * b1z)  # about b2d
+        wdx = om1 * b1x + om2 * b2x
+        wdy = om1 * b1y + om2 * b2y
+        wdz = om1 * b1z + om2 * b2z + s[S_YAW_RATE]
+    else:
+        wdz = s[S_YAW_RATE]
     wx = x[10]
     wy = x[11]
     wz = x[12]
-    ewx = wx - yr * r20
-    ewy = wy - yr * r21
-    ewz = wz - yr * r22
+    # e_W = W - R^T w_d
+    ewx = wx - (r00 * wdx + r10 * wdy + r20 * wdz)
+    ewy = wy - (r01 * wdx + r11 * wdy + r21 * wdz)
+    ewz = wz - (r02 * wdx + r12 * wdy + r22 * wdz)
 
     jx = p[P_JXX]
     jy = p[P_JYY]
     jz = p[P_JZZ]
     fm[1] = -g[G_KR_XY] * erx - g[G_KW_XY] * ewx + (wy * jz * wz - wz * jy * wy)
     fm[2] = -g[G_KR_XY] * ery - g[G_KW_XY] * ewy + (wz * jx * wx - wx * jz * wz)
-    fm[3] = -g[G_KR_Z] * erz - g[G_KW_Z] * ewz + (wx * jy * wy - wy * jx * wx)
+    fm[3] = -g[G_KR_Z] * erz - g[G_KW_Z] * ewz + (wx * jy * wy - wy * jx * wx) + jz * s[S_YAW_ACC]
 
 
 @numba.njit(cache=True)
 def mix(fm: np.ndarray, p: np.ndarray, w_cmd: np.ndarray) -> None:
     """Rotor speed commands (rad/s) into ``w_cmd[0:4]`` for thrust/moments ``fm`` (N, N m), saturated.
 
-    Solves ``[w_i^2] = A^-1 fm``; when a rotor would leave ``[w_min, w_max]`` the yaw moment is dropped,
-    and whatever still leaves the range is clamped per rotor.
+    Solves ``[w_i^2] = A^-1 fm``. Yaw has the lowest priority: the yaw moment is scaled down by the
+    largest factor in [0, 1] that keeps every rotor inside ``[w_min, w_max]`` (when thrust and roll/pitch
+    alone allow it); whatever still leaves the range is clamped per rotor.
     """
     w2min = p[P_W_MIN] * p[P_W_MIN]
     w2max = p[P_W_MAX] * p[P_W_MAX]
-    saturated = False
+    lam = 1.0
     for i in range(4):
         o = P_MIX_INV + 4 * i
-        w2 = p[o] * fm[0] + p[o + 1] * fm[1] + p[o + 2] * fm[2] + p[o + 3] * fm[3]
-        if w2 < w2min or w2 > w2max:
-            saturated = True
-        w_cmd[i] = w2
-    if saturated:
-        for i in range(4):
-            o = P_MIX_INV + 4 * i
-            w_cmd[i] = p[o] * fm[0] + p[o + 1] * fm[1] + p[o + 2] * fm[2]
+        base = p[o] * fm[0] + p[o + 1] * fm[1] + p[o + 2] * fm[2]
+        dyaw = p[o + 3] * fm[3]
+        w_cmd[i] = base
+        if base < w2min or base > w2max:
+            continue  # this rotor saturates anyway; yaw cannot help
+        if base + dyaw > w2max:
+            lam = min(lam, (w2max - base) / dyaw)
+        elif base + dyaw < w2min:
+            lam = min(lam, (w2min - base) / dyaw)
     for i in range(4):
-        w2 = min(max(w_cmd[i], w2min), w2max)
+        o = P_MIX_INV + 4 * i
+        w2 = w_cmd[i] + lam * p[o + 3] * fm[3]
+        w2 = min(max(w2, w2min), w2max)
         w_cmd[i] = math.sqrt(w2)

@@ -58,6 +58,10 @@ _QUAD_SPEC: dict[str, tuple[str, float, float]] = {
     "max_tilt_deg": ("controller", 1.0, 80.0),
     "shaper_kpos_xy_per_s": ("controller", 0.01, 100.0),
     "shaper_kpos_z_per_s": ("controller", 0.01, 100.0),
+    "shaper_kvel_per_s": ("controller", 0.01, 1000.0),
+    "max_jerk_xy_mps3": ("controller", 0.1, 1000.0),
+    "max_jerk_z_mps3": ("controller", 0.1, 1000.0),
+    "max_yaw_accel_radps2": ("controller", 0.1, 1000.0),
     "max_speed_xy_mps": ("limits", 0.01, 100.0),
     "max_speed_up_mps": ("limits", 0.01, 100.0),
     "max_speed_down_mps": ("limits", 0.01, 100.0),
@@ -118,6 +122,10 @@ class QuadAirframe:
     max_tilt_deg: float
     shaper_kpos_xy_per_s: float
     shaper_kpos_z_per_s: float
+    shaper_kvel_per_s: float
+    max_jerk_xy_mps3: float
+    max_jerk_z_mps3: float
+    max_yaw_accel_radps2: float
     max_speed_xy_mps: float
     max_speed_up_mps: float
     max_speed_down_mps: float

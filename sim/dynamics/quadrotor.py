@@ -20,6 +20,7 @@ import math
 import numba
 import numpy as np
 
+import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
 from sim.dynamics.airframe import GRAVITY_MPS2, QuadAirframe
 
 # ---- state vector layout (float64[N_X]) ----

@@ -19,6 +19,8 @@ import math
 import numba
 import numpy as np
 
+import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
+
 R_N = 0
 R_E = 1
 R_YAW = 2
