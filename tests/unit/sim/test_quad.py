@@ -74,7 +74,8 @@ def test_5m_step_overshoot_and_settling(axis):
     target[axis] += step
     q.command(MotionRef(pos_ned_m=target))
     t, pos, *_ = run(q, 8.0)
-    progress = (pos[:, axis] - (pos[0, axis] if False else target[axis] - step)) / step
+    start = target[axis] - step
+    progress = (pos[:, axis] - start) / step
     assert progress.max() < 1.02
     outside = np.nonzero(np.abs(progress - 1.0) > 0.02)[0]
     settle_s = t[outside[-1] + 1] - t[0] if outside.size else 0.0
@@ -333,3 +334,16 @@ def test_step_must_be_whole_physics_steps():
         q.step(0.0105)
     q.step(0.0)
     assert q.state.t_s == 0.0
+
+
+def test_velocity_descent_lands_and_latches_idle():
+    """LAND-mode style: a descent-rate reference until touchdown, then it stays down at idle."""
+    q = hovering(alt_m=3.0)
+    for _ in range(400):
+        q.command(MotionRef(vel_ned_mps=np.array([0.0, 0.0, 0.7]), yaw_rad=0.0))
+        q.step(0.02)
+        assert q.state.pos_ned_m[2] <= 0.0
+    s = q.state
+    assert s.on_ground
+    idle = q.airframe.rotor_speed_min_radps
+    assert all(s.extra[f"rotor{i}_radps"] == pytest.approx(idle, rel=1e-3) for i in range(4))
