@@ -32,6 +32,8 @@ from sim.control.position import (
     S_POS,
     S_VEL,
     S_YAW,
+    S_YAW_ACC,
+    S_YAW_RATE,
     T_ACC,
     T_POS,
     T_VEL,
@@ -177,11 +179,17 @@ def quad_run(
                 if out[_O_LANDED] > 0.5 and not (ground_target or s[S_POS + 2] >= 0.0):
                     out[_O_LANDED] = 0.0  # a target above the ground: take off again
                 if out[_O_LANDED] > 0.5:
-                    # land complete: the reference rests on the ground and the rotors spool down to idle
+                    # land complete: the reference rests where the vehicle sits (ground friction holds
+                    # position and heading) and the rotors spool down to idle
+                    for i in range(3):
+                        s[S_POS + i] = x[i]
+                        s[S_VEL + i] = 0.0
+                        s[S_ACC + i] = 0.0
+                        s[S_JERK + i] = 0.0
                     s[S_POS + 2] = 0.0
-                    s[S_VEL + 2] = 0.0
-                    s[S_ACC + 2] = 0.0
-                    s[S_JERK + 2] = 0.0
+                    s[S_YAW] = _yaw_of(x)
+                    s[S_YAW_RATE] = 0.0
+                    s[S_YAW_ACC] = 0.0
                     for i in range(4):
                         w_cmd[i] = p[P_W_MIN]
                 elif s[S_POS + 2] >= 0.0:
