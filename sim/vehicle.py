@@ -60,7 +60,9 @@ class VehicleModel(Protocol):
     physics_dt_s: float
 
     @property
-    def state(self) -> VehicleState: ...
+    def state(self) -> VehicleState:
+        """Ground-truth state at the current sim time."""
+        ...
 
     def set_armed(self, armed: bool) -> None:
         """Arm (motors spin up, controller active) or disarm (motors stop)."""
