@@ -25,11 +25,12 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from perimeter_mav.geo import GeoOrigin
 from sim.autopilot.core import Autopilot
-from sim.autopilot.flavour import MAV_RESULT_ACCEPTED, MAV_SEVERITY_WARNING
+from sim.autopilot.flavour import MAV_RESULT_ACCEPTED, MAV_RESULT_FAILED, MAV_SEVERITY_WARNING
 from sim.autopilot.protocol import (
     DEFAULT_RATES_HZ,
     MAV_CMD_LOCKSTEP_ADVANCE,
     Advance,
+    Reply,
     VehicleProtocol,
 )
 from sim.clock import LockstepClock, RealtimeClock
@@ -132,6 +133,7 @@ class RxCounters:
     unknown: int = 0  # unknown message id
     truncated: int = 0  # datagram ended inside a frame
     bad_signature: int = 0  # unsigned or wrongly signed while signing is required
+    handler_errors: int = 0  # valid frames whose content the autopilot could not use
     tx_frames: int = 0
     tx_errors: int = 0
 
@@ -261,7 +263,17 @@ class VehicleServer:
         self._sendto(frames, self._targets())
 
     def _dispatch(self, msg: mav.MAVLink_message, addr: Address) -> None:
-        replies, advance = self.protocol.handle(msg)
+        try:
+            replies, advance = self.protocol.handle(msg)
+        except Exception as exc:  # a message the handlers did not anticipate: count it, never crash
+            self.counters.handler_errors += 1
+            self.ap.say(f"Rejected {msg.get_type()}: {type(exc).__name__}", MAV_SEVERITY_WARNING)
+            replies, advance = [], None
+            if msg.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
+                ack = mav.MAVLink_command_ack_message(
+                    msg.command, MAV_RESULT_FAILED, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+                )
+                replies = [*(Reply(m) for m in self.protocol.drain_statustexts()), Reply(ack)]
         for r in replies:
             self._sendto([self.encoder.pack(r.msg)], self._targets() if r.to_all else [addr])
         if advance is not None:

@@ -21,6 +21,7 @@ from sim.autopilot.flavour import (
     FenceConfig,
     Flavour,
     ModeSpec,
+    param_int,
 )
 from sim.autopilot.params import ParamSpec, ParamTable
 
@@ -57,6 +58,7 @@ ROVER_MODES = [
 _COMMON = [
     ParamSpec("SYSID_THISMAV", 1, True, 1, 255, doc="MAVLink system id of this vehicle"),
     ParamSpec("SYSID_MYGCS", 255, True, 1, 255, doc="system id of the GCS the GCS failsafe watches"),
+    ParamSpec("ARMING_CHECK", 1, True, 0, 0x7FFFFFFF, doc="pre-arm checks: 0 skips them all, else all run"),
     ParamSpec("FS_GCS_ENABLE", 0, True, 0, 7, doc="GCS heartbeat failsafe: 0 off, 1-3,6 RTL, 4,5,7 LAND"),
     ParamSpec("FS_GCS_TIMEOUT", 5.0, False, 2, 120, doc="GCS failsafe timeout, s"),
     ParamSpec("FENCE_ENABLE", 0, True, 0, 1, doc="geofence on/off"),
@@ -117,9 +119,9 @@ class ArduPilotFlavour(Flavour):
 
     def decode_do_set_mode(self, param1: float, param2: float, param3: float) -> int | None:
         """ArduPilot: param1 has the custom-mode flag, param2 is the mode number."""
-        if not int(param1) & 1:
+        if not param_int(param1) & 1:
             return None
-        return int(param2)
+        return param_int(param2, -1)
 
     def guided_timeout_s(self, params: ParamTable) -> float:
         """GUID_TIMEOUT (Copter); Rover stops after 3 s too."""

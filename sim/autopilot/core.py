@@ -192,6 +192,8 @@ class Autopilot:
         if self.armed:
             return Outcome(MAV_RESULT_ACCEPTED)
         fl = self.flavour
+        if "ARMING_CHECK" in self.params and self.params.get("ARMING_CHECK") == 0:
+            force = True
         if not force:
             reason = None
             if not self.ready:
@@ -378,6 +380,33 @@ class Autopilot:
         self._update_ref_for_mode()
         return True
 
+    def reposition(self, pos_ned_m: np.ndarray, change_mode: bool) -> Outcome:
+        """MAV_CMD_DO_REPOSITION: ArduPilot flies there in GUIDED; PX4 holds there (AUTO.LOITER)."""
+        fl = self.flavour
+        if not self.ready:
+            return Outcome(MAV_RESULT_TEMPORARILY_REJECTED, "Reposition: no position estimate yet")
+        if fl.name == "ardupilot":
+            if self.mode.behaviour is not Behaviour.GUIDED:
+                if not change_mode:
+                    return Outcome(MAV_RESULT_FAILED, "Reposition: mode must be GUIDED", MAV_SEVERITY_WARNING)
+                out = self.set_mode(fl.mode_for_behaviour(Behaviour.GUIDED))
+                if out.result != MAV_RESULT_ACCEPTED:
+                    return out
+            if self._outside_fence(pos_ned_m):
+                return Outcome(
+                    MAV_RESULT_DENIED, "Reposition: destination outside fence", MAV_SEVERITY_WARNING
+                )
+            self.submit_target(MotionRef(pos_ned_m=np.asarray(pos_ned_m, dtype=np.float64)))
+            return Outcome(MAV_RESULT_ACCEPTED)
+        if self.kind == "quad" and self.landed:
+            return Outcome(MAV_RESULT_DENIED, "Reposition denied: not flying", MAV_SEVERITY_WARNING)
+        hold = fl.mode_by_name("HOLD")
+        if self.mode is not hold:
+            self._enter_mode(hold)
+        self._hold_pos = np.asarray(pos_ned_m, dtype=np.float64).copy()
+        self._update_ref_for_mode()
+        return Outcome(MAV_RESULT_ACCEPTED)
+
     def _with_yaw(self, ref: MotionRef) -> MotionRef:
         if ref.yaw_rad is not None or ref.yaw_rate_radps is not None:
             return ref
@@ -386,10 +415,12 @@ class Autopilot:
         )
 
     def _setpoints_streaming(self) -> bool:
+        """PX4's offboard-availability check: the latest setpoint is fresh (< 0.5 s, i.e. a >= 2 Hz stream).
+
+        Like PX4 it looks at freshness, not a count, so MAVSDK's "one setpoint, then start()" works.
+        """
         ts = self._sp_times_s
-        if len(ts) < 2:
-            return False
-        return self.t_s - ts[-1] <= 0.5 and ts[-1] - ts[-2] <= 0.5
+        return bool(ts) and self.t_s - ts[-1] <= 0.5
 
     def gcs_heartbeat(self, sysid: int) -> None:
         """A HEARTBEAT from a GCS with ``sysid`` arrived (GCS failsafe bookkeeping)."""

@@ -8,6 +8,7 @@ breach does). The core (``core.py``) implements the behaviours once.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 from sim.autopilot.params import ParamSpec, ParamTable
@@ -31,6 +32,13 @@ MAV_MODE_FLAG_STABILIZE_ENABLED = 16
 MAV_MODE_FLAG_AUTO_ENABLED = 4
 MAV_MODE_FLAG_MANUAL_INPUT_ENABLED = 64
 MAV_MODE_FLAG_SAFETY_ARMED = 128
+
+
+def param_int(value: float, default: int = 0) -> int:
+    """A float command parameter as an int; NaN / infinite / huge values give ``default``."""
+    if not math.isfinite(value) or abs(value) > 2**31:
+        return default
+    return round(value)
 
 
 class Behaviour(enum.Enum):

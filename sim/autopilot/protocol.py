@@ -24,6 +24,7 @@ from sim.autopilot.flavour import (
     MAV_RESULT_FAILED,
     MAV_RESULT_UNSUPPORTED,
     Behaviour,
+    param_int,
 )
 from sim.autopilot.params import ParamError
 from sim.vehicle import MotionRef, VehicleState
@@ -316,7 +317,7 @@ class VehicleProtocol:
             ticks = round(dt_s / ap.tick_s)
             return [], Advance(ticks, msg.get_srcSystem(), msg.get_srcComponent())
         if cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
-            force = round(p[1]) == 21196
+            force = param_int(p[1]) == 21196
             out = ap.arm(force) if p[0] >= 0.5 else ap.disarm(force)
             return self._ack(msg, cmd, out), None
         if cmd == mav.MAV_CMD_DO_SET_MODE:
@@ -334,6 +335,8 @@ class VehicleProtocol:
             return self._ack(msg, cmd, ap.land()), None
         if cmd == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return self._ack(msg, cmd, ap.return_to_launch()), None
+        if cmd == mav.MAV_CMD_DO_REPOSITION:
+            return self._ack(msg, cmd, self._reposition(p, frame)), None
         if cmd == mav.MAV_CMD_DO_CHANGE_SPEED:
             return self._ack(msg, cmd, self._change_speed(p[1])), None
         if cmd == mav.MAV_CMD_DO_FENCE_ENABLE:
@@ -343,7 +346,7 @@ class VehicleProtocol:
             ap.set_param(name, 1 if p[0] >= 0.5 else 0)
             return self._ack(msg, cmd, MAV_RESULT_ACCEPTED), None
         if cmd == mav.MAV_CMD_REQUEST_MESSAGE:
-            want = round(p[0])
+            want = param_int(p[0], -1)
             m = self.build(want)
             if m is None:
                 return self._ack(msg, cmd, MAV_RESULT_UNSUPPORTED), None
@@ -353,13 +356,34 @@ class VehicleProtocol:
         if cmd == mav.MAV_CMD_GET_HOME_POSITION:
             return [*self._ack(msg, cmd, MAV_RESULT_ACCEPTED), Reply(self.home_position())], None
         if cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
-            ok = self.streams.set_interval_us(round(p[0]), p[1], ap.t_s)
+            ok = math.isfinite(p[1]) and self.streams.set_interval_us(param_int(p[0], -1), p[1], ap.t_s)
             return self._ack(msg, cmd, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_UNSUPPORTED), None
         if cmd == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
-            mid = round(p[0])
+            mid = param_int(p[0], -1)
             reply = Reply(mav.MAVLink_message_interval_message(mid, self.streams.interval_us(mid)))
             return [*self._ack(msg, cmd, MAV_RESULT_ACCEPTED), reply], None
         return self._ack(msg, cmd, MAV_RESULT_UNSUPPORTED), None
+
+    def _reposition(self, p: tuple[float, ...], frame: int | None) -> Outcome:
+        if frame is None:  # COMMAND_LONG: degrees as floats, altitude AMSL (as PX4 reads it)
+            lat, lon, alt, frame = p[4], p[5], p[6], mav.MAV_FRAME_GLOBAL
+        else:
+            lat, lon, alt = p[4] * 1e-7, p[5] * 1e-7, p[6]
+        st = self.ap.state
+        here_lat, here_lon, here_alt = self.origin.from_ned(st.pos_ned_m)
+        if not (math.isfinite(lat) and math.isfinite(lon)) or (lat == 0 and lon == 0):
+            lat, lon = here_lat, here_lon
+        if not math.isfinite(alt):
+            alt = here_alt
+        elif frame not in (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT):
+            alt += self.origin.alt_m  # relative / terrain (flat at home altitude)
+        if abs(lat) > 90 or abs(lon) > 180:
+            return Outcome(MAV_RESULT_FAILED, "Reposition: invalid latitude/longitude")
+        pos = self.origin.to_ned(lat, lon, alt)
+        if self.ap.kind == "rover":
+            pos[2] = 0.0
+        change_mode = bool(param_int(p[1]) & mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE)
+        return self.ap.reposition(pos, change_mode)
 
     def _change_speed(self, speed_mps: float) -> Outcome:
         if not math.isfinite(speed_mps) or speed_mps <= 0:
@@ -542,6 +566,23 @@ class VehicleProtocol:
         return self._mission_ack(
             msg, mav.MAV_MISSION_ACCEPTED if msg.count == 0 else mav.MAV_MISSION_UNSUPPORTED
         )
+
+    def _on_file_transfer_protocol(self, msg: mav.MAVLink_message) -> list[Reply]:
+        """MAVLink FTP is not offered: NAK every request (FileNotFound) so clients fall back at once."""
+        if not self._for_me(msg.target_system, msg.target_component):
+            return []
+        req = bytes(msg.payload)
+        seq = (int.from_bytes(req[0:2], "little") + 1) & 0xFFFF
+        session, opcode = req[2], req[3]
+        nak = struct.pack("<HBBBBBBI", seq, session, 129, 1, opcode, 0, 0, 0) + bytes([10])
+        payload = list(nak) + [0] * (251 - len(nak))
+        return [
+            Reply(
+                mav.MAVLink_file_transfer_protocol_message(
+                    0, msg.get_srcSystem(), msg.get_srcComponent(), payload
+                )
+            )
+        ]
 
     def _on_timesync(self, msg: mav.MAVLink_message) -> list[Reply]:
         if msg.tc1 != 0:

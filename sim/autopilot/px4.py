@@ -21,6 +21,7 @@ from sim.autopilot.flavour import (
     FenceConfig,
     Flavour,
     ModeSpec,
+    param_int,
 )
 from sim.autopilot.params import ParamSpec, ParamTable
 
@@ -127,10 +128,10 @@ class PX4Flavour(Flavour):
 
     def decode_do_set_mode(self, param1: float, param2: float, param3: float) -> int | None:
         """PX4: param1 custom-mode flag, param2 main mode, param3 sub mode."""
-        if not int(param1) & 1:
+        if not param_int(param1) & 1:
             return None
-        main = int(param2)
-        sub = int(param3) if math.isfinite(param3) else 0
+        main = param_int(param2, -1)
+        sub = param_int(param3)
         if main == MAIN_AUTO and sub == 0:
             sub = SUB_LOITER
         if main != MAIN_AUTO:

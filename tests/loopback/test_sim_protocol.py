@@ -1,0 +1,280 @@
+"""MAVLink semantics of the simulated autopilots, driven in lockstep over real UDP (fast, deterministic)."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from perimeter_mav.geo import GeoOrigin
+
+pytestmark = pytest.mark.loopback
+
+POS_ONLY = 0b110111111000
+VEL_ONLY = 0b110111000111
+AP_GUIDED, AP_LOITER, AP_LAND, AP_RTL = 4, 5, 9, 6
+PX4_OFFBOARD = 6 << 16
+PX4_HOLD = (4 << 16) | (3 << 24)
+
+
+def last(msgs, kind):
+    got = [m for m in msgs if m.get_type() == kind]
+    assert got, f"no {kind} in {len(msgs)} messages"
+    return got[-1]
+
+
+def texts(msgs):
+    return [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
+
+
+def target_local(x, y, z, mask=POS_ONLY, frame=mav.MAV_FRAME_LOCAL_NED, vel=(0, 0, 0), yaw=0.0):
+    return mav.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, frame, mask, x, y, z, vel[0], vel[1], vel[2], 0, 0, 0, yaw, 0
+    )
+
+
+def ap_takeoff(link, alt=5.0):
+    link.advance(1.5)
+    assert link.command(mav.MAV_CMD_DO_SET_MODE, 1, AP_GUIDED)[0].result == 0
+    assert link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0].result == 0
+    assert link.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt)[0].result == 0
+    msgs = link.advance(alt / 2.5 + 3.0)
+    assert abs(last(msgs, "LOCAL_POSITION_NED").z + alt) < 0.2
+    return msgs
+
+
+@pytest.fixture
+def ardupilot(start_sim, lockstep_link):
+    sp = start_sim("--lockstep", "--autopilot", "ardupilot")
+    return lockstep_link(sp.port)
+
+
+@pytest.fixture
+def px4(start_sim, lockstep_link):
+    sp = start_sim("--lockstep", "--autopilot", "px4")
+    return lockstep_link(sp.port)
+
+
+def test_heartbeat_params_mission_timesync_version(ardupilot):
+    link = ardupilot
+    msgs = link.advance(1.0)
+    hb = last(msgs, "HEARTBEAT")
+    assert (hb.type, hb.autopilot, hb.custom_mode) == (
+        mav.MAV_TYPE_QUADROTOR,
+        mav.MAV_AUTOPILOT_ARDUPILOTMEGA,
+        0,
+    )
+    assert hb.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and not hb.base_mode & 128
+    status = last(msgs, "SYS_STATUS")
+    bits = mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_GEOFENCE
+    assert status.onboard_control_sensors_health & bits == bits
+    # parameters
+    link.send(mav.MAVLink_param_request_list_message(1, 1))
+    params = link.recv_all(lambda m: m.get_type() == "PARAM_VALUE" and m.param_index == m.param_count - 1)
+    names = {m.param_id for m in params if m.get_type() == "PARAM_VALUE"}
+    assert {"WPNAV_SPEED", "GUID_TIMEOUT", "FENCE_RADIUS", "SYSID_THISMAV", "FS_GCS_ENABLE"} <= names
+    link.send(mav.MAVLink_param_set_message(1, 1, b"WPNAV_SPEED", 500.0, mav.MAV_PARAM_TYPE_REAL32))
+    echo = last(link.recv_all(lambda m: m.get_type() == "PARAM_VALUE"), "PARAM_VALUE")
+    assert echo.param_id == "WPNAV_SPEED" and echo.param_value == 500.0
+    link.send(mav.MAVLink_param_request_read_message(1, 1, b"WPNAV_SPEED", -1))
+    assert last(link.recv_all(lambda m: m.get_type() == "PARAM_VALUE"), "PARAM_VALUE").param_value == 500.0
+    # missions (plan, fence, rally) are empty
+    for mtype in (0, 1, 2):
+        link.send(mav.MAVLink_mission_request_list_message(1, 1, mtype))
+        count = last(link.recv_all(lambda m: m.get_type() == "MISSION_COUNT"), "MISSION_COUNT")
+        assert count.count == 0 and count.mission_type == mtype
+    # timesync
+    link.send(mav.MAVLink_timesync_message(0, 123456))
+    ts = last(link.recv_all(lambda m: m.get_type() == "TIMESYNC"), "TIMESYNC")
+    assert ts.ts1 == 123456 and ts.tc1 == 1_000_000_000
+    # AUTOPILOT_VERSION, HOME_POSITION, GPS_GLOBAL_ORIGIN on request
+    ack, got = link.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    ver = last(got + link.recv_all(lambda m: m.get_type() == "AUTOPILOT_VERSION", 2.0), "AUTOPILOT_VERSION")
+    need = (
+        mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+        | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+        | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    )
+    assert ack.result == 0 and ver.capabilities & need == need
+    link.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HOME_POSITION)
+    home = last(link.recv_all(lambda m: m.get_type() == "HOME_POSITION"), "HOME_POSITION")
+    assert (home.latitude, home.longitude, home.altitude) == (-353632610, 1491652300, 584000)
+    # every command gets an ack; what is not implemented is UNSUPPORTED
+    assert link.command(mav.MAV_CMD_DO_SET_SERVO, 1, 1500)[0].result == mav.MAV_RESULT_UNSUPPORTED
+    # SET_MESSAGE_INTERVAL changes a stream's rate (sim time)
+    assert (
+        link.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20000)[0].result
+        == 0
+    )
+    msgs = link.advance(1.0)
+    assert 50 <= len([m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]) <= 51
+
+
+def test_px4_param_encoding_and_modes(px4):
+    link = px4
+    msgs = link.advance(1.2)
+    hb = last(msgs, "HEARTBEAT")
+    assert hb.autopilot == mav.MAV_AUTOPILOT_PX4 and hb.custom_mode == PX4_HOLD
+    link.send(mav.MAVLink_param_request_read_message(1, 1, b"COM_OBL_RC_ACT", -1))
+    pv = last(link.recv_all(lambda m: m.get_type() == "PARAM_VALUE"), "PARAM_VALUE")
+    assert pv.param_type == mav.MAV_PARAM_TYPE_INT32
+    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 0  # bytewise INT32
+    four = struct.unpack("<f", struct.pack("<i", 4))[0]
+    link.send(mav.MAVLink_param_set_message(1, 1, b"COM_OBL_RC_ACT", four, mav.MAV_PARAM_TYPE_INT32))
+    pv = last(link.recv_all(lambda m: m.get_type() == "PARAM_VALUE"), "PARAM_VALUE")
+    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 4
+    # OFFBOARD refused without a setpoint stream
+    ack, msgs = link.command(mav.MAV_CMD_DO_SET_MODE, 1, 6)
+    assert ack.result == mav.MAV_RESULT_DENIED and any("offboard" in t.lower() for t in texts(msgs))
+    for _ in range(5):
+        link.send(target_local(0, 0, -4))
+        link.advance(0.1)
+    assert link.command(mav.MAV_CMD_DO_SET_MODE, 1, 6)[0].result == 0
+    assert link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0].result == 0
+    msgs = []
+    for _ in range(60):  # offboard takes off on the position setpoint
+        link.send(target_local(3, 2, -4))
+        msgs += link.advance(0.1)
+    lp = last(msgs, "LOCAL_POSITION_NED")
+    assert abs(lp.x - 3) < 0.3 and abs(lp.z + 4) < 0.3
+    assert last(msgs, "HEARTBEAT").custom_mode == PX4_OFFBOARD
+    # setpoint loss -> COM_OBL_RC_ACT = 4 -> LAND after COM_OF_LOSS_T (1 s)
+    msgs = link.advance(2.0)
+    assert any("offboard signal lost" in t for t in texts(msgs))
+    assert last(msgs, "HEARTBEAT").custom_mode == (4 << 16) | (6 << 24)
+    msgs = link.advance(8.0)
+    assert last(msgs, "EXTENDED_SYS_STATE").landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+    assert not last(msgs, "HEARTBEAT").base_mode & 128  # auto-disarmed after landing
+
+
+def test_px4_takeoff_command_uses_mis_takeoff_alt(px4):
+    link = px4
+    link.advance(1.2)
+    link.send(mav.MAVLink_param_set_message(1, 1, b"MIS_TAKEOFF_ALT", 4.0, mav.MAV_PARAM_TYPE_REAL32))
+    link.recv_all(lambda m: m.get_type() == "PARAM_VALUE")
+    assert link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0].result == 0
+    assert (
+        link.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)[0].result == 0
+    )
+    msgs = link.advance(1.0)
+    assert last(msgs, "HEARTBEAT").custom_mode == (4 << 16) | (2 << 24)  # AUTO.TAKEOFF
+    assert last(msgs, "EXTENDED_SYS_STATE").landed_state == mav.MAV_LANDED_STATE_TAKEOFF
+    msgs = link.advance(5.0)
+    assert abs(last(msgs, "LOCAL_POSITION_NED").z + 4.0) < 0.2
+    assert last(msgs, "HEARTBEAT").custom_mode == PX4_HOLD  # TAKEOFF -> HOLD when done
+    assert link.command(mav.MAV_CMD_NAV_LAND)[0].result == 0
+    msgs = link.advance(12.0)
+    assert last(msgs, "EXTENDED_SYS_STATE").landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_ardupilot_prearm_and_takeoff_rules(ardupilot):
+    link = ardupilot
+    ack, msgs = link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)  # t = 0: estimator not ready
+    assert ack.result == mav.MAV_RESULT_FAILED and any(t.startswith("PreArm") for t in texts(msgs))
+    link.advance(1.5)
+    assert link.command(mav.MAV_CMD_DO_SET_MODE, 1, AP_LAND)[0].result == 0
+    ack, msgs = link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert ack.result == mav.MAV_RESULT_FAILED and any("not armable" in t for t in texts(msgs))
+    assert link.command(mav.MAV_CMD_DO_SET_MODE, 1, AP_LOITER)[0].result == 0
+    assert link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0].result == 0
+    ack, _ = link.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5)  # not in GUIDED
+    assert ack.result == mav.MAV_RESULT_FAILED
+    link.send(target_local(5, 0, -5))  # ignored outside GUIDED
+    msgs = link.advance(2.0)
+    assert abs(last(msgs, "LOCAL_POSITION_NED").z) < 0.05
+    assert link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0)[0].result == 0
+    assert link.command(mav.MAV_CMD_DO_SET_MODE, 1, 99)[0].result == mav.MAV_RESULT_UNSUPPORTED
+
+
+def test_ardupilot_setpoint_frames_and_guided_timeout(ardupilot):
+    link = ardupilot
+    ap_takeoff(link, 5.0)
+    # BODY_OFFSET_NED: 4 m "forward" with the home heading (353 deg) -> mostly north, a little west
+    link.send(target_local(4, 0, 0, frame=mav.MAV_FRAME_BODY_OFFSET_NED))
+    msgs = link.advance(6.0)
+    lp = last(msgs, "LOCAL_POSITION_NED")
+    yaw = math.radians(353.0)
+    assert abs(lp.x - 4 * math.cos(yaw)) < 0.3 and abs(lp.y - 4 * math.sin(yaw)) < 0.3 and abs(lp.z + 5) < 0.3
+    # velocity target: flies, then stops after GUID_TIMEOUT (3 s) and holds
+    link.send(target_local(0, 0, 0, mask=VEL_ONLY, vel=(1.0, 0.0, 0.0)))
+    msgs = link.advance(2.0)
+    assert last(msgs, "LOCAL_POSITION_NED").vx > 0.8
+    msgs = link.advance(4.0)
+    lp1 = last(msgs, "LOCAL_POSITION_NED")
+    msgs = link.advance(2.0)
+    lp2 = last(msgs, "LOCAL_POSITION_NED")
+    assert abs(lp2.vx) < 0.05 and abs(lp2.x - lp1.x) < 0.1
+    # SET_POSITION_TARGET_GLOBAL_INT, relative altitude: 20 m east of home at 8 m
+    o = GeoOrigin(-35.363261, 149.165230, 584.0)
+    lat, lon, _ = o.from_ned([0.0, 20.0, 0.0])
+    link.send(
+        mav.MAVLink_set_position_target_global_int_message(
+            0, 1, 1, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, POS_ONLY, round(lat * 1e7), round(lon * 1e7), 8.0,
+            0, 0, 0, 0, 0, 0, 0, 0,
+        )
+    )  # fmt: skip
+    msgs = link.advance(10.0)
+    lp = last(msgs, "LOCAL_POSITION_NED")
+    assert abs(lp.x) < 0.3 and abs(lp.y - 20) < 0.3 and abs(lp.z + 8) < 0.3
+    gp = last(msgs, "GLOBAL_POSITION_INT")
+    assert abs(gp.relative_alt - 8000) < 300 and abs(gp.alt - 592000) < 300
+    pt = last(msgs, "POSITION_TARGET_LOCAL_NED")
+    assert abs(pt.y - 20) < 0.05
+    # LAND: descends, disarms
+    assert link.command(mav.MAV_CMD_NAV_LAND)[0].result == 0
+    msgs = link.advance(25.0)
+    assert any("Land complete" in t for t in texts(msgs))
+    assert not last(msgs, "HEARTBEAT").base_mode & 128
+
+
+def test_ardupilot_fence_breach_lands(start_sim, lockstep_link):
+    sp = start_sim(
+        "--lockstep", "--param", "FENCE_ENABLE=1", "--param", "FENCE_RADIUS=30", "--param", "FENCE_ACTION=2"
+    )
+    link = lockstep_link(sp.port)
+    msgs = ap_takeoff(link, 4.0)
+    assert last(msgs, "SYS_STATUS").onboard_control_sensors_enabled & mav.MAV_SYS_STATUS_GEOFENCE
+    # a destination outside the fence is refused by GUIDED; fly by velocity instead
+    link.send(target_local(50, 0, -4))
+    msgs = link.advance(2.0)
+    assert abs(last(msgs, "LOCAL_POSITION_NED").x) < 0.2
+    for _ in range(20):
+        link.send(target_local(0, 0, 0, mask=VEL_ONLY, vel=(5.0, 0.0, 0.0)))
+        msgs = link.advance(0.5)
+        if any("Fence" in t for t in texts(msgs)):
+            break
+    assert any("Fence breached" in t for t in texts(msgs))
+    msgs = link.advance(1.0)
+    assert last(msgs, "HEARTBEAT").custom_mode == AP_LAND
+
+
+def test_two_homes_report_consistent_global_positions(start_sim, lockstep_link):
+    a = GeoOrigin(47.397742, 8.545594, 488.0)
+    lat_b, lon_b, alt_b = a.from_ned([120.0, -35.0, 0.0])
+    sp_a = start_sim("--lockstep", "--home", "47.397742,8.545594,488,0", "--autopilot", "px4")
+    sp_b = start_sim("--lockstep", "--home", f"{lat_b:.9f},{lon_b:.9f},{alt_b:.4f},90", "--vehicle", "rover")
+    ga = last(lockstep_link(sp_a.port).advance(1.0), "GLOBAL_POSITION_INT")
+    msgs_b = lockstep_link(sp_b.port).advance(1.0)
+    gb = last(msgs_b, "GLOBAL_POSITION_INT")
+    assert abs(gb.hdg - 9000) <= 1
+    ned_b = a.to_ned(gb.lat * 1e-7, gb.lon * 1e-7, gb.alt * 1e-3)
+    assert abs(ned_b[0] - 120.0) < 0.02 and abs(ned_b[1] + 35.0) < 0.02 and abs(ned_b[2]) < 0.01
+    assert a.to_ned(ga.lat * 1e-7, ga.lon * 1e-7, ga.alt * 1e-3) == pytest.approx([0, 0, 0], abs=0.02)
+    assert last(msgs_b, "HEARTBEAT").type == mav.MAV_TYPE_GROUND_ROVER
+
+
+def test_rover_guided_drives_to_target(start_sim, lockstep_link):
+    sp = start_sim("--lockstep", "--vehicle", "rover", "--param", "CRUISE_SPEED=3")
+    link = lockstep_link(sp.port)
+    link.advance(1.5)
+    assert link.command(mav.MAV_CMD_DO_SET_MODE, 1, 15)[0].result == 0
+    assert link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0].result == 0
+    assert link.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5)[0].result == mav.MAV_RESULT_UNSUPPORTED
+    link.send(target_local(15, 10, 0))
+    msgs = link.advance(15.0)
+    lp = last(msgs, "LOCAL_POSITION_NED")
+    assert math.hypot(lp.x - 15, lp.y - 10) < 1.0 and lp.z == 0.0
+    assert max(math.hypot(m.vx, m.vy) for m in msgs if m.get_type() == "LOCAL_POSITION_NED") < 3.1
