@@ -126,7 +126,8 @@ _O_GROUND = 0
 _O_BATT_V = 1
 _O_ACC = 2
 _O_LANDED = 5
-_N_O = 6
+_O_TOUCHED = 6  # ground contact since the last controller tick (carried across step() calls)
+_N_O = 7
 
 
 @numba.njit(cache=True)
@@ -168,7 +169,7 @@ def quad_run(
     tmp = work[4]
     ctrl_dt = dt_s * ctrl_every
     on_ground = out[_O_GROUND] > 0.5
-    touched = on_ground  # ground contact in any physics step since the last controller tick
+    touched = out[_O_TOUCHED] > 0.5  # ground contact in any physics step since the last controller tick
     for _ in range(n_steps):
         if counter[0] % ctrl_every == 0:
             if armed:
@@ -220,6 +221,7 @@ def quad_run(
         out[_O_ACC + 1] = (x[4] - ve) / dt_s
         out[_O_ACC + 2] = (x[5] - vd) / dt_s
     out[_O_GROUND] = 1.0 if on_ground else 0.0
+    out[_O_TOUCHED] = 1.0 if touched else 0.0
 
 
 @numba.njit(cache=True)
@@ -342,7 +344,8 @@ class QuadModel:
         self._w_cmd[:] = self._x[X_ROTOR : X_ROTOR + 4]
         self._out[:] = 0.0
         self._out[_O_GROUND] = 0.0 if airborne else 1.0
-        self._out[1] = self.airframe.battery_full_v
+        self._out[_O_TOUCHED] = self._out[_O_GROUND]
+        self._out[_O_BATT_V] = self.airframe.battery_full_v
         shaper_reset(self._s, self._x[X_POS : X_POS + 3], float(yaw_rad), False)
 
     @property

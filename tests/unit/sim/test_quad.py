@@ -347,3 +347,20 @@ def test_velocity_descent_lands_and_latches_idle():
     assert s.on_ground
     idle = q.airframe.rotor_speed_min_radps
     assert all(s.extra[f"rotor{i}_radps"] == pytest.approx(idle, rel=1e-3) for i in range(4))
+
+
+@pytest.mark.parametrize("kind", ["quad", "rover"])
+def test_chunking_of_step_does_not_change_the_result(kind):
+    def final(chunk_s):
+        v = make_vehicle(kind)
+        v.set_armed(True)
+        for target in ([6.0, -2.0, -4.0], [0.0, 0.0, 0.0]):
+            v.command(MotionRef(pos_ned_m=np.array(target)))
+            for _ in range(round(6.0 / chunk_s)):
+                v.step(chunk_s)
+        s = v.state
+        return np.concatenate([s.pos_ned_m, s.vel_ned_mps, s.quat_wxyz, s.omega_frd_radps, [s.t_s]])
+
+    a = final(0.02)
+    assert np.array_equal(a, final(0.001))
+    assert np.array_equal(a, final(0.5))
