@@ -13,6 +13,9 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from perimeter_mav.game.errors import GameInputError
+from perimeter_mav.link.endpoint import EndpointError
+from perimeter_mav.runner.processes import SimStartError
+from perimeter_mav.runner.scenario import ScenarioError
 
 
 class CliError(Exception):
@@ -89,6 +92,114 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     raise CliError(f"perimeter-mav bench: unknown benchmark {args.what!r}")
 
 
+def _summary_lines(result: dict) -> list[str]:
+    fo = result.get("first_order") or {}
+    lines = []
+    if result.get("error"):
+        lines.append(f"game not finished: {result['error']}")
+    winner = result.get("winner")
+    if winner:
+        lines.append(
+            f"{winner} wins by {result['terminal_event']} at t = {result['t_final_s']:.2f} s "
+            f"(first-order theory: {fo.get('winner')} by {fo.get('terminal_event')} at t = {fo.get('t_final_s', 0):.2f} s)"
+        )
+    for key in ("l_d_over_R", "l_s_over_R"):
+        if result.get(key) is not None or fo.get(key) is not None:
+            mine = "n/a" if result.get(key) is None else f"{result[key]:.4f}"
+            theory = "n/a" if fo.get(key) is None else f"{fo[key]:.4f}"
+            lines.append(f"{key.replace('_over_R', ' / R')}: {mine} (first-order: {theory})")
+    loop = result.get("loop") or {}
+    if loop.get("ticks"):
+        lines.append(
+            f"loop: {loop['ticks']} ticks, decision latency median {loop['decision_latency_us_median']:.0f} us, "
+            f"p99 {loop['decision_latency_us_p99']:.0f} us, {loop['realtime_factor']:.1f}x real time"
+        )
+    return lines
+
+
+def _clock_args(args: argparse.Namespace) -> tuple[bool, float]:
+    if args.lockstep:
+        return True, 1.0
+    if args.speedup is not None:
+        if not args.speedup > 0:
+            raise CliError(f"perimeter-mav {args.command}: --speedup {args.speedup} must be > 0")
+        return False, args.speedup
+    return True, 1.0
+
+
+def _finish(args: argparse.Namespace, result: dict) -> int:
+    from perimeter_mav.runner.demo import write_result
+
+    if args.json:
+        write_result(args.json, result)
+    for line in _summary_lines(result):
+        print(line)
+    if args.json:
+        print(f"result written to {args.json}")
+    return 0 if result.get("winner") else 1
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from importlib.resources import files
+
+    from perimeter_mav.runner.demo import run_sim_game
+    from perimeter_mav.runner.scenario import load_scenario
+
+    lockstep, speedup = _clock_args(args)
+    scenario = load_scenario(str(files("mission") / "demo.toml"))
+    print(f"{scenario.name}: defender quadrotor vs ground intruder on two perimeter-sim processes")
+    result = run_sim_game(
+        scenario,
+        lockstep=lockstep,
+        speedup=speedup,
+        autopilot=args.autopilot,
+        log=(lambda _m: None) if args.quiet else (lambda m: print(m, flush=True)),
+    )
+    return _finish(args, result)
+
+
+def _cmd_play(args: argparse.Namespace) -> int:
+    from perimeter_mav.runner.demo import play_on_links
+    from perimeter_mav.runner.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    center = None
+    if args.center:
+        try:
+            parts = [float(v) for v in args.center.split(",")]
+        except ValueError:
+            parts = []
+        if len(parts) != 3 or not all(math.isfinite(v) for v in parts):
+            raise CliError(f"perimeter-mav play: --center {args.center!r} must be LAT,LON,ALT_M")
+        center = (parts[0], parts[1], parts[2])
+    if args.dry_run:
+        from perimeter_mav.runner.game_runner import first_order_reference
+
+        print(f"dry run of {scenario.name} (nothing armed, no vehicle contacted):")
+        print(
+            f"  defender {args.defender}, strategy {scenario.defender_strategy}, {scenario.defender_speed_mps} m/s"
+        )
+        print(
+            f"  intruder {args.intruder}, strategy {scenario.intruder_strategy}, {scenario.intruder_speed_mps} m/s"
+        )
+        print(
+            f"  centre {center or scenario.center}, R = {scenario.R_m} m, fence radius {scenario.fence_radius} m, "
+            f"altitude {scenario.fence_altitude} m"
+        )
+        print(f"  first-order prediction: {first_order_reference(scenario)}")
+        return 0
+    result = play_on_links(
+        scenario,
+        args.defender,
+        args.intruder,
+        lockstep=args.lockstep,
+        center=center,
+        signing_key=args.signing_key,
+        log=(lambda _m: None) if args.quiet else (lambda m: print(m, flush=True)),
+    )
+    return _finish(args, result)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for documentation and tests)."""
     parser = _Parser(prog="perimeter-mav", description=__doc__, allow_abbrev=False)
@@ -109,6 +220,46 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--json", action="store_true", help="print one JSON object")
     solve.set_defaults(func=_cmd_solve)
 
+    demo = sub.add_parser(
+        "demo",
+        help="the main job: one game on two simulated vehicles (quadrotor defender, ground intruder)",
+        description="Start two perimeter-sim processes on free loopback ports, play mission/demo.toml, stop them.",
+        allow_abbrev=False,
+    )
+    demo.add_argument("--json", metavar="PATH", help="write the result JSON here")
+    demo.add_argument("--rrd", metavar="PATH", help="save a Rerun recording (not available yet)")
+    clock = demo.add_mutually_exclusive_group()
+    clock.add_argument("--speedup", type=_finite, help="realtime simulation, sped up X times")
+    clock.add_argument("--lockstep", action="store_true", help="deterministic lockstep (the default)")
+    demo.add_argument(
+        "--autopilot", choices=["ardupilot", "px4"], default="ardupilot", help="autopilot flavour"
+    )
+    demo.add_argument("--quiet", action="store_true", help="only the outcome")
+    demo.set_defaults(func=_cmd_demo)
+
+    play = sub.add_parser(
+        "play",
+        help="play a scenario against vehicles that are already running (sim, SITL or hardware)",
+        allow_abbrev=False,
+    )
+    play.add_argument("scenario", help="scenario TOML (see mission/demo.toml)")
+    play.add_argument(
+        "--defender", required=True, metavar="URL", help="e.g. udpout:127.0.0.1:14560, tcp:127.0.0.1:5760"
+    )
+    play.add_argument("--intruder", required=True, metavar="URL", help="e.g. udpin:127.0.0.1:14541")
+    play.add_argument("--center", metavar="LAT,LON,ALT_M", help="hemisphere centre (default: the scenario's)")
+    play.add_argument("--json", metavar="PATH", help="write the result JSON here")
+    play.add_argument("--rrd", metavar="PATH", help="save a Rerun recording (not available yet)")
+    play.add_argument(
+        "--lockstep", action="store_true", help="drive perimeter-sim vehicles started with --lockstep"
+    )
+    play.add_argument(
+        "--signing-key", metavar="KEY", help="MAVLink 2 signing key (64 hex chars or passphrase)"
+    )
+    play.add_argument("--dry-run", action="store_true", help="print the plan; arm nothing")
+    play.add_argument("--quiet", action="store_true", help="only the outcome")
+    play.set_defaults(func=_cmd_play)
+
     bench = sub.add_parser("bench", help="benchmarks", allow_abbrev=False)
     bench.add_argument("what", choices=["solver"], help="what to measure")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
@@ -127,6 +278,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GameInputError as exc:
         print(f"perimeter-mav: {exc}", file=sys.stderr)
         return 2
+    except (ScenarioError, EndpointError) as exc:
+        print(f"perimeter-mav: {exc}", file=sys.stderr)
+        return 2
+    except SimStartError as exc:
+        print(f"perimeter-mav: could not start the simulated vehicles: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("perimeter-mav: interrupted", file=sys.stderr)
         return 130

@@ -1,0 +1,235 @@
+"""Scenarios: one game's parameters, in TOML, validated on load.
+
+Every key is documented in ``mission/demo.toml``. A bad key or value is one :class:`ScenarioError` naming
+the key, the value and what is accepted. Lengths m, speeds m/s, angles rad, rates Hz.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Literal
+
+from perimeter_mav.strategy import strategy_names
+
+
+class ScenarioError(ValueError):
+    """A scenario key or value that cannot be used."""
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """One game over MAVLink (see ``mission/demo.toml`` for every key)."""
+
+    name: str = "game"
+    R_m: float = 10.0
+    psi0_rad: float = 0.9
+    phi0_rad: float = 0.3 * math.pi
+    r0_m: float = 20.0
+    nu: float = 1.0
+    defender_strategy: str = "optimal"
+    intruder_strategy: str = "optimal"
+    defender_speed_mps: float = 0.8
+    intruder_speed_mps: float = 0.8
+    dl_m: float = 0.72
+    dl_prime_m: float = 0.72
+    command_mode: Literal["carrot", "velocity"] = "velocity"
+    defender_step: Literal["eq9", "arc"] = "eq9"
+    loop_rate_hz: float = 20.0
+    capture_radius_m: float = 0.5
+    base_tolerance_m: float = 0.25
+    terminal: Literal["outcome", "defender_base"] = "outcome"
+    l_s_event: Literal["defender_base", "capture"] = "defender_base"
+    max_game_time_s: float = 300.0
+    intruder_vehicle: Literal["rover", "quad"] = "rover"
+    intruder_altitude_m: float = 1.0
+    takeoff_altitude_m: float = 3.0
+    start_tolerance_m: float = 0.3
+    start_timeout_s: float = 120.0
+    center: tuple[float, float, float] = (-35.363261, 149.165230, 584.0)  # lat deg, lon deg, alt m AMSL
+    fence_radius_m: float | None = None  # default 4 R (+ 5 m)
+    fence_altitude_m: float | None = None  # default R + 5 m
+    setpoint_frame: Literal["local", "global"] = "local"
+    extra: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    @property
+    def fence_radius(self) -> float:
+        """Horizontal fence radius about the centre actually used."""
+        return (
+            self.fence_radius_m if self.fence_radius_m is not None else max(4.0 * self.R_m, self.r0_m) + 5.0
+        )
+
+    @property
+    def fence_altitude(self) -> float:
+        """Maximum altitude above the centre actually used."""
+        return self.fence_altitude_m if self.fence_altitude_m is not None else self.R_m + 5.0
+
+    @property
+    def dt_s(self) -> float:
+        """Loop period."""
+        return 1.0 / self.loop_rate_hz
+
+
+# TOML layout: table -> key -> field name
+_LAYOUT: dict[str, dict[str, str]] = {
+    "": {"name": "name"},
+    "game": {
+        "R_m": "R_m",
+        "psi0_rad": "psi0_rad",
+        "phi0_rad": "phi0_rad",
+        "r0_m": "r0_m",
+        "nu": "nu",
+        "terminal": "terminal",
+        "l_s_event": "l_s_event",
+        "capture_radius_m": "capture_radius_m",
+        "base_tolerance_m": "base_tolerance_m",
+        "max_game_time_s": "max_game_time_s",
+    },
+    "defender": {
+        "strategy": "defender_strategy",
+        "speed_mps": "defender_speed_mps",
+        "segment_m": "dl_m",
+        "step": "defender_step",
+        "takeoff_altitude_m": "takeoff_altitude_m",
+    },
+    "intruder": {
+        "strategy": "intruder_strategy",
+        "speed_mps": "intruder_speed_mps",
+        "segment_m": "dl_prime_m",
+        "vehicle": "intruder_vehicle",
+        "altitude_m": "intruder_altitude_m",
+    },
+    "control": {
+        "mode": "command_mode",
+        "rate_hz": "loop_rate_hz",
+        "start_tolerance_m": "start_tolerance_m",
+        "start_timeout_s": "start_timeout_s",
+        "setpoint_frame": "setpoint_frame",
+    },
+    "site": {"center": "center", "fence_radius_m": "fence_radius_m", "fence_altitude_m": "fence_altitude_m"},
+}
+_CHOICES = {
+    "command_mode": ("carrot", "velocity"),
+    "defender_step": ("eq9", "arc"),
+    "terminal": ("outcome", "defender_base"),
+    "l_s_event": ("defender_base", "capture"),
+    "intruder_vehicle": ("rover", "quad"),
+    "setpoint_frame": ("local", "global"),
+}
+
+
+def _err(key: str, value: object, accepted: str) -> ScenarioError:
+    return ScenarioError(f"scenario key {key} = {value!r} is not accepted: {accepted}")
+
+
+def validate(s: Scenario) -> Scenario:
+    """Check every field; returns the scenario unchanged or raises ScenarioError."""
+    positive = (
+        "R_m",
+        "r0_m",
+        "defender_speed_mps",
+        "intruder_speed_mps",
+        "dl_m",
+        "dl_prime_m",
+        "loop_rate_hz",
+        "max_game_time_s",
+        "takeoff_altitude_m",
+        "start_tolerance_m",
+        "start_timeout_s",
+        "base_tolerance_m",
+        "intruder_altitude_m",
+    )
+    for name in positive:
+        v = getattr(s, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise _err(name, v, "a finite number > 0")
+    for name in ("psi0_rad", "phi0_rad", "capture_radius_m"):
+        v = getattr(s, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise _err(name, v, "a finite number")
+    if not 0 <= s.phi0_rad <= math.pi / 2:
+        raise _err("game.phi0_rad", s.phi0_rad, "in [0, pi/2]")
+    if s.r0_m <= s.R_m:
+        raise _err("game.r0_m", s.r0_m, f"> R_m = {s.R_m}")
+    if not 0 < s.nu <= 1:
+        raise _err("game.nu", s.nu, "in (0, 1]")
+    if s.capture_radius_m < 0:
+        raise _err("game.capture_radius_m", s.capture_radius_m, ">= 0")
+    if s.dl_m > 2 * s.R_m:
+        raise _err("defender.segment_m", s.dl_m, f"<= 2 R_m = {2 * s.R_m}")
+    for name, choices in _CHOICES.items():
+        if getattr(s, name) not in choices:
+            raise _err(name, getattr(s, name), "one of " + ", ".join(repr(c) for c in choices))
+    for role, name in (("defender", s.defender_strategy), ("intruder", s.intruder_strategy)):
+        if name not in strategy_names(role):  # type: ignore[arg-type]
+            raise _err(f"{role}.strategy", name, "one of " + ", ".join(repr(n) for n in strategy_names(role)))  # type: ignore[arg-type]
+    if len(s.center) != 3 or not all(isinstance(c, (int, float)) and math.isfinite(c) for c in s.center):
+        raise _err("site.center", s.center, "[lat_deg, lon_deg, alt_m]")
+    if not (-90 <= s.center[0] <= 90 and -180 <= s.center[1] <= 180):
+        raise _err("site.center", s.center, "latitude in [-90, 90], longitude in [-180, 180]")
+    if s.fence_radius <= s.r0_m:
+        raise _err("site.fence_radius_m", s.fence_radius_m, f"> r0_m = {s.r0_m} (the intruder starts inside)")
+    if s.fence_altitude <= s.R_m:
+        raise _err("site.fence_altitude_m", s.fence_altitude_m, f"> R_m = {s.R_m}")
+    return s
+
+
+def from_mapping(data: dict[str, Any], *, source: str = "<scenario>") -> Scenario:
+    """Build and validate a scenario from a TOML-shaped mapping."""
+    kwargs: dict[str, Any] = {}
+    valid_fields = {f.name for f in fields(Scenario)}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            table = _LAYOUT.get(key)
+            if table is None or key == "":
+                raise ScenarioError(
+                    f"{source}: unknown table [{key}]; accepted: " + ", ".join(k for k in _LAYOUT if k)
+                )
+            for sub, v in value.items():
+                if key == "game" and sub == "z0":
+                    if not (isinstance(v, list) and len(v) == 3):
+                        raise _err("game.z0", v, "[psi_rad, phi_rad, r_m]")
+                    kwargs["psi0_rad"], kwargs["phi0_rad"], kwargs["r0_m"] = v
+                    continue
+                if key == "game" and sub == "r0_over_R":
+                    kwargs["_r0_over_R"] = v
+                    continue
+                if sub not in table:
+                    raise ScenarioError(
+                        f"{source}: unknown key {key}.{sub}; accepted: " + ", ".join(sorted(table))
+                    )
+                kwargs[table[sub]] = v
+        else:
+            if key not in _LAYOUT[""]:
+                raise ScenarioError(
+                    f"{source}: unknown key {key!r}; accepted top-level: name, and tables "
+                    + ", ".join(f"[{k}]" for k in _LAYOUT if k)
+                )
+            kwargs[_LAYOUT[""][key]] = value
+    ratio = kwargs.pop("_r0_over_R", None)
+    if "center" in kwargs:
+        kwargs["center"] = tuple(kwargs["center"]) if isinstance(kwargs["center"], list) else kwargs["center"]
+    assert set(kwargs) <= valid_fields
+    scenario = Scenario(**kwargs)
+    if ratio is not None:
+        if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not ratio > 1:
+            raise _err("game.r0_over_R", ratio, "a number > 1")
+        scenario = replace(scenario, r0_m=float(ratio) * scenario.R_m)
+    try:
+        return validate(scenario)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario TOML file."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario file {str(p)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"scenario file {str(p)!r} is not valid TOML: {exc}") from None
+    return from_mapping(data, source=str(p))
