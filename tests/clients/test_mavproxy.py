@@ -1,0 +1,157 @@
+"""MAVProxy (pip ``mavproxy``) flies the simulated ArduPilot Copter, driven through its stdin.
+
+``--cmd`` lines run before the first heartbeat (see ECOSYSTEM-NOTES), so the test writes commands to
+MAVProxy's stdin once it reports the vehicle online. MAVProxy runs in its own process group, which is
+killed at the end. Where the vehicle went is checked from the vehicle's own telemetry (``--out`` to a
+listener of the test), not from MAVProxy's console.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from tests.conftest import free_udp_port, stop_process_group
+
+pytestmark = [pytest.mark.clients, pytest.mark.loopback]
+
+MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent)) or shutil.which("mavproxy.py")
+
+
+class MavProxy:
+    """A MAVProxy process whose console is fed through stdin and read without blocking."""
+
+    def __init__(self, master: str, cwd: Path):
+        assert MAVPROXY is not None
+        self.proc = subprocess.Popen(
+            [sys.executable, MAVPROXY, f"--master={master}", "--no-state"],
+            cwd=cwd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,
+        )
+        assert self.proc.stdout is not None
+        os.set_blocking(self.proc.stdout.fileno(), False)
+        self.output = ""
+
+    def read(self) -> str:
+        """Console output so far."""
+        try:
+            chunk = self.proc.stdout.read()  # type: ignore[union-attr]
+        except (TypeError, OSError):
+            chunk = None
+        if chunk:
+            self.output += chunk
+        return self.output
+
+    def send(self, line: str) -> None:
+        """Type one console command."""
+        self.proc.stdin.write(line + "\n")  # type: ignore[union-attr]
+        self.proc.stdin.flush()  # type: ignore[union-attr]
+
+    def wait_for(self, text: str, timeout_s: float) -> None:
+        """Wait until ``text`` appears on the console."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if text in self.read():
+                return
+            time.sleep(0.05)
+        raise AssertionError(f"MAVProxy never printed {text!r}; output:\n{self.output[-3000:]}")
+
+    def stop(self) -> None:
+        """Kill the whole process group."""
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGINT)
+                self.proc.wait(1.0)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                pass
+        stop_process_group(self.proc, timeout_s=2.0)
+        for stream in (self.proc.stdin, self.proc.stdout):
+            if stream is not None:
+                with contextlib.suppress(OSError):
+                    stream.close()
+
+
+class Listener:
+    """Receives the vehicle's ``--out`` stream and keeps the latest of each message type."""
+
+    def __init__(self) -> None:
+        self.port = free_udp_port()
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", self.port))
+        self.sock.settimeout(0.1)
+        self.codec = mav.MAVLink(None)
+        self.codec.robust_parsing = True
+        self.latest: dict[str, object] = {}
+
+    def pump(self) -> None:
+        """Drain what arrived."""
+        while True:
+            try:
+                data, _ = self.sock.recvfrom(65535)
+            except TimeoutError:
+                return
+            for m in self.codec.parse_buffer(data) or []:
+                self.latest[m.get_type()] = m
+
+    def wait_position(self, target, tol_m: float, timeout_s: float, mp: MavProxy):
+        """Wait until LOCAL_POSITION_NED is within ``tol_m`` of ``target`` and nearly still."""
+        deadline = time.monotonic() + timeout_s
+        lp = None
+        while time.monotonic() < deadline:
+            self.pump()
+            mp.read()
+            lp = self.latest.get("LOCAL_POSITION_NED")
+            if lp is not None:
+                err = max(abs(a - b) for a, b in zip((lp.x, lp.y, lp.z), target, strict=True))
+                if err < tol_m and abs(lp.vx) + abs(lp.vy) + abs(lp.vz) < 0.3:
+                    return lp
+        raise AssertionError(f"vehicle did not reach {target}: {lp}\n{mp.output[-2000:]}")
+
+
+@pytest.mark.skipif(MAVPROXY is None, reason="mavproxy not installed")
+def test_mavproxy_guided_arm_takeoff_goto(start_sim, tmp_path):
+    lis = Listener()
+    sp = start_sim("--autopilot", "ardupilot", "--speedup", "2", "--out", f"127.0.0.1:{lis.port}")
+    mp = MavProxy(f"udpout:127.0.0.1:{sp.port}", tmp_path)
+    try:
+        mp.wait_for("online system 1", 30)
+        mp.wait_for("GPS lock", 15)
+        mp.send("mode guided")
+        mp.wait_for("Mode GUIDED", 10)
+        mp.send("arm throttle")
+        mp.wait_for("COMPONENT_ARM_DISARM: ACCEPTED", 10)
+        mp.send("takeoff 5")
+        mp.wait_for("NAV_TAKEOFF: ACCEPTED", 10)
+        lis.wait_position((0.0, 0.0, -5.0), 0.2, 15, mp)
+        # 'guided LAT LON ALT' -> DO_REPOSITION (relative altitude)
+        mp.send("guided -35.36310 149.16540 8")
+        mp.wait_for("DO_REPOSITION: ACCEPTED", 10)
+        from perimeter_mav.geo import GeoOrigin
+
+        target = GeoOrigin(-35.363261, 149.165230, 584.0).to_ned(-35.36310, 149.16540, 584.0 + 8.0)
+        lp = lis.wait_position(tuple(target), 0.3, 25, mp)
+        # 'position x y z' -> SET_POSITION_TARGET_LOCAL_NED in BODY_NED (offset along the heading)
+        mp.send("position 4 0 0")
+        lis.wait_position((lp.x + 4 * 0.99255, lp.y - 4 * 0.12187, lp.z), 0.3, 15, mp)
+        out = mp.read()
+        assert "parameters" in out  # the parameter list was fetched (FTP NAK -> PARAM_REQUEST_LIST)
+        assert "breach" not in out.lower()
+        hb = lis.latest["HEARTBEAT"]
+        assert hb.custom_mode == 4 and hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
+    finally:
+        mp.stop()
+        lis.sock.close()
