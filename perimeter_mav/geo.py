@@ -40,6 +40,8 @@ def _check_latlon(lat_deg: float, lon_deg: float) -> None:
 def geodetic_to_ecef(lat_deg: float, lon_deg: float, alt_m: float) -> FloatArray:
     """WGS84 geodetic position -> ECEF position in metres, shape (3,)."""
     _check_latlon(lat_deg, lon_deg)
+    if not math.isfinite(alt_m):
+        raise GeoError(f"invalid geodetic altitude alt={alt_m!r}")
     lat = math.radians(lat_deg)
     lon = math.radians(lon_deg)
     s_lat = math.sin(lat)

@@ -17,6 +17,7 @@ import math
 import selectors
 import signal
 import socket
+import struct
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -134,6 +135,8 @@ class RxCounters:
     truncated: int = 0  # datagram ended inside a frame
     bad_signature: int = 0  # unsigned or wrongly signed while signing is required
     handler_errors: int = 0  # valid frames whose content the autopilot could not use
+    encode_errors: int = 0  # replies whose values did not fit the wire format (dropped)
+    tick_errors: int = 0  # exceptions inside an autopilot/physics tick (the tick is skipped)
     tx_frames: int = 0
     tx_errors: int = 0
 
@@ -204,8 +207,18 @@ class VehicleServer:
                 except OSError:
                     self.counters.tx_errors += 1
 
+    def _pack(self, msgs: Iterable[mav.MAVLink_message]) -> list[bytes]:
+        """Pack messages, counting (not raising on) any whose fields do not fit their wire types."""
+        out = []
+        for m in msgs:
+            try:
+                out.append(self.encoder.pack(m))
+            except (struct.error, ValueError, OverflowError, TypeError):
+                self.counters.encode_errors += 1
+        return out
+
     def _emit_due(self) -> None:
-        frames = self.encoder.encode_due()
+        frames = self._pack(self.protocol.due_telemetry())
         if frames:
             self._sendto(frames, self._targets())
 
@@ -259,8 +272,7 @@ class VehicleServer:
         self._last_sig_warn_s = self.ap.t_s
         self._sig_dropped_reported = dropped
         self.ap.say(f"Signing required: dropped {dropped} unsigned/bad-signature msgs", MAV_SEVERITY_WARNING)
-        frames = [self.encoder.pack(m) for m in self.protocol.drain_statustexts()]
-        self._sendto(frames, self._targets())
+        self._sendto(self._pack(self.protocol.drain_statustexts()), self._targets())
 
     def _dispatch(self, msg: mav.MAVLink_message, addr: Address) -> None:
         try:
@@ -275,7 +287,7 @@ class VehicleServer:
                 )
                 replies = [*(Reply(m) for m in self.protocol.drain_statustexts()), Reply(ack)]
         for r in replies:
-            self._sendto([self.encoder.pack(r.msg)], self._targets() if r.to_all else [addr])
+            self._sendto(self._pack([r.msg]), self._targets() if r.to_all else [addr])
         if advance is not None:
             self._advance(advance, addr)
 
@@ -292,11 +304,17 @@ class VehicleServer:
             adv.target_system,
             adv.target_component,
         )
-        self._sendto([self.encoder.pack(ack)], [addr])
+        self._sendto(self._pack([ack]), [addr])
 
     def tick(self) -> None:
         """One autopilot tick, then the telemetry that came due."""
-        self.ap.step()
+        try:
+            self.ap.step()
+        except Exception as exc:  # keep serving; the error is visible in the counters and a STATUSTEXT
+            self.counters.tick_errors += 1
+            if self.counters.tick_errors in (1, 10, 100, 1000):
+                self.ap.say(f"Sim tick error: {type(exc).__name__}: {exc}"[:50], MAV_SEVERITY_WARNING)
+            self.ap.tick_index += 1
         self._emit_due()
 
     def _drain_socket(self, budget: int = 512) -> None:

@@ -496,7 +496,11 @@ class Autopilot:
             self._failsafes(st)
             self._behaviour_tick(st)
         if self._ref is not self.last_ref:
-            self.model.command(self._ref)
+            try:
+                self.model.command(self._ref)
+            except ValueError as exc:  # the model refuses it: keep tracking the previous reference
+                self.say(f"Target refused by vehicle: {exc}"[:50], MAV_SEVERITY_WARNING)
+                self._ref = self.last_ref
             self.last_ref = self._ref
         self.model.step(self.tick_s)
         self.tick_index += 1

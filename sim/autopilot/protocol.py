@@ -33,6 +33,10 @@ MsgId = int
 MAV_CMD_LOCKSTEP_ADVANCE = mav.MAV_CMD_USER_1  # 31010
 COMP_AUTOPILOT = mav.MAV_COMP_ID_AUTOPILOT1
 LOCKSTEP_MAX_ADVANCE_S = 3600.0
+#: Targets beyond these magnitudes are dropped as nonsense (as a real EKF-bounded stack would refuse them).
+MAX_TARGET_DISTANCE_M = 100_000.0
+MAX_TARGET_SPEED_MPS = 100.0
+MAX_TARGET_ACCEL_MPS2 = 100.0
 
 #: Default stream rates in Hz (sim time).
 DEFAULT_RATES_HZ: dict[MsgId, float] = {
@@ -360,6 +364,8 @@ class VehicleProtocol:
             return self._ack(msg, cmd, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_UNSUPPORTED), None
         if cmd == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
             mid = param_int(p[0], -1)
+            if not 0 <= mid < 1 << 24:
+                return self._ack(msg, cmd, MAV_RESULT_UNSUPPORTED), None
             reply = Reply(mav.MAVLink_message_interval_message(mid, self.streams.interval_us(mid)))
             return [*self._ack(msg, cmd, MAV_RESULT_ACCEPTED), reply], None
         return self._ack(msg, cmd, MAV_RESULT_UNSUPPORTED), None
@@ -427,8 +433,12 @@ class VehicleProtocol:
         yaw: float | None,
         yaw_rate: float | None,
     ) -> None:
-        for v in (pos, vel, acc):
-            if v is not None and not np.all(np.isfinite(v)):
+        for v, bound in (
+            (pos, MAX_TARGET_DISTANCE_M),
+            (vel, MAX_TARGET_SPEED_MPS),
+            (acc, MAX_TARGET_ACCEL_MPS2),
+        ):
+            if v is not None and not (np.all(np.isfinite(v)) and float(np.max(np.abs(v))) <= bound):
                 self.counters["ignored_target"] += 1
                 return
         if pos is None and vel is None and acc is None:
@@ -483,7 +493,11 @@ class VehicleProtocol:
             alt = float(msg.alt)
             if frame not in (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT):
                 alt += self.origin.alt_m  # relative and terrain altitudes: flat terrain at home altitude
-            pos = self.origin.to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, alt)
+            lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
+            if abs(lat) > 90.0 or abs(lon) > 180.0 or not math.isfinite(alt):
+                self.counters["ignored_target"] += 1
+                return []
+            pos = self.origin.to_ned(lat, lon, alt)
         if vel_given:
             vel = np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64)
         if acc_given:
