@@ -20,7 +20,8 @@ Algorithm, per controller tick of ``dt`` (horizontal as a 2-D vector, vertical s
 3. Desired velocity is clamped to ``max_speed_xy`` (vector norm) and ``[-max_speed_up, max_speed_down]``.
 4. Desired acceleration = the same kind of braking profile on the velocity error (gain ``k_v``, jerk
    ``0.9 j``), clamped to ``max_accel_xy`` (vector norm) / ``max_accel_z``; the reference acceleration
-   moves toward it by at most ``j dt`` (jerk limit). So the acceleration is continuous, the velocity
+   moves toward it by at most ``j dt`` (jerk limit). The jerk limit used is ``max(max_jerk,
+   2 max_accel / s)``: with slower acceleration ramps the braking curve cannot stop the reference cleanly. So the acceleration is continuous, the velocity
    C1 and the reference never asks for more than the limits.
 5. Velocity and position integrate the (linear-in-time) acceleration exactly; the reference position
    never goes below the ground (``z_ned <= 0``). A position target on the ground is aimed 0.1 m below
@@ -77,6 +78,7 @@ N_L = 12
 YAW_GAIN_PER_S = 2.0
 YAW_JERK_RADPS3 = 30.0
 GROUND_TARGET_SINK_M = 0.1
+JERK_MIN_PER_S = 2.0  # effective jerk >= 2 x max accel (per s)
 STOP_ACCEL_FRACTION = 0.9
 
 
@@ -192,6 +194,9 @@ def shaper_step(s: np.ndarray, lim: np.ndarray, dt_s: float) -> None:
     has_pos = s[F_POS] > 0.5
     has_vel = s[F_VEL] > 0.5
     has_acc = s[F_ACC] > 0.5
+    # effective jerk limits: an acceleration ramp never takes longer than 1 / JERK_MIN_PER_S
+    jxy = max(lim[L_JXY], JERK_MIN_PER_S * lim[L_AXY])
+    jz = max(lim[L_JZ], JERK_MIN_PER_S * lim[L_AZ])
 
     # 1. moving targets
     # acceleration feed-forward while the (integrated) velocity target is inside the limits
@@ -254,24 +259,24 @@ def shaper_step(s: np.ndarray, lim: np.ndarray, dt_s: float) -> None:
                 s[S_ACC] * un + s[S_ACC + 1] * ue,
                 lim[L_KXY],
                 a_s,
-                lim[L_JXY],
+                jxy,
                 dt_s,
             )
             vd_n += sp * un
             vd_e += sp * ue
             if sp < lim[L_VXY]:
-                slope = brake_slope(dist, lim[L_KXY], a_s, lim[L_JXY], dt_s)
-                aff_n = -slope * closing * un
-                aff_e = -slope * closing * ue
+                slope = brake_slope(dist, lim[L_KXY], a_s, jxy, dt_s)
+                aff_n += -slope * closing * un
+                aff_e += -slope * closing * ue
         a_sz = STOP_ACCEL_FRACTION * lim[L_AZ]
         vff_d = vd_d
         sgn = 1.0 if ed > 0.0 else -1.0
         spz = lookahead_profile(
-            abs(ed), sgn * (s[S_VEL + 2] - vff_d), sgn * s[S_ACC + 2], lim[L_KZ], a_sz, lim[L_JZ], dt_s
+            abs(ed), sgn * (s[S_VEL + 2] - vff_d), sgn * s[S_ACC + 2], lim[L_KZ], a_sz, jz, dt_s
         )
         vd_d += sgn * spz
         if spz < (lim[L_VDN] if ed > 0.0 else lim[L_VUP]):
-            aff_d = -brake_slope(abs(ed), lim[L_KZ], a_sz, lim[L_JZ], dt_s) * (s[S_VEL + 2] - vff_d)
+            aff_d += -brake_slope(abs(ed), lim[L_KZ], a_sz, jz, dt_s) * (s[S_VEL + 2] - vff_d)
 
     # 3. speed limits
     vxy_max = lim[L_VXY]
@@ -290,14 +295,14 @@ def shaper_step(s: np.ndarray, lim: np.ndarray, dt_s: float) -> None:
     adn = aff_n
     ade = aff_e
     if dxy > 0.0:
-        am = sqrt_profile(dxy, kv, STOP_ACCEL_FRACTION * lim[L_JXY], dt_s)
+        am = sqrt_profile(dxy, kv, STOP_ACCEL_FRACTION * jxy, dt_s)
         adn += am * dvn / dxy
         ade += am * dve / dxy
     axy = math.sqrt(adn * adn + ade * ade)
     if axy > lim[L_AXY]:
         adn *= lim[L_AXY] / axy
         ade *= lim[L_AXY] / axy
-    amz = sqrt_profile(abs(dvd), kv, STOP_ACCEL_FRACTION * lim[L_JZ], dt_s)
+    amz = sqrt_profile(abs(dvd), kv, STOP_ACCEL_FRACTION * jz, dt_s)
     add = aff_d + (amz if dvd > 0.0 else -amz)
     add = max(-lim[L_AZ], min(lim[L_AZ], add))
     a0n = s[S_ACC]
@@ -307,11 +312,11 @@ def shaper_step(s: np.ndarray, lim: np.ndarray, dt_s: float) -> None:
     dae = ade - a0e
     dad = add - a0d
     daxy = math.sqrt(dan * dan + dae * dae)
-    jmax = lim[L_JXY] * dt_s
+    jmax = jxy * dt_s
     if daxy > jmax:
         dan *= jmax / daxy
         dae *= jmax / daxy
-    jzmax = lim[L_JZ] * dt_s
+    jzmax = jz * dt_s
     dad = max(-jzmax, min(jzmax, dad))
     a1n = a0n + dan
     a1e = a0e + dae

@@ -5,7 +5,9 @@ Target vector (float64[N_RT]): position north/east (m), velocity north/east (m/s
 
 - position given: heading error ``e`` to the goal, ``r_cmd = k_h e``; ``v_cmd = min(v_max,
   sqrt_profile(d)) * max(0, cos e)`` (it slows to turn, turning in place when the goal is abeam or
-  behind); within ``arrive_radius_m`` it commands zero speed (and turns to the yaw target if given).
+  behind), and at most ``0.4 r_max d / |sin e|`` so the turn that reaches the goal needs no more than
+  80 % of the yaw-rate limit (no orbiting); within ``arrive_radius_m`` it commands zero speed (and turns
+  to the yaw target if given).
   With velocity also given the goal moves at that velocity.
 - velocity only: follow its direction at its (clamped) speed, scaled by ``max(0, cos e)``.
 - yaw / yaw rate only: turn in place.
@@ -62,6 +64,11 @@ def rover_control(x: np.ndarray, tgt: np.ndarray, rp: np.ndarray, dt_s: float, c
             if has_vel:
                 sp += math.sqrt(tgt[RT_VEL] ** 2 + tgt[RT_VEL + 1] ** 2)
             v_cmd = min(vmax, sp) * max(0.0, math.cos(e))
+            # the circle through the goal tangent to the heading has radius d / (2 |sin e|); keep the
+            # turn rate it needs within 80 % of max_yaw_rate so the rover cannot orbit the goal
+            se = abs(math.sin(e))
+            if se > 1e-9:
+                v_cmd = min(v_cmd, 0.4 * rp[RP_RMAX] * d / se)
         elif has_yaw:
             r_cmd = k_h * wrap_pi(tgt[RT_YAW] - yaw)
     elif has_vel:

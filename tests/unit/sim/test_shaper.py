@@ -64,8 +64,9 @@ def test_shaped_reference_respects_limits_and_does_not_overshoot(
     assert r[:, 5].min() >= -vup * (1 + eps) and r[:, 5].max() <= vdn * (1 + eps)
     assert np.hypot(r[:, 6], r[:, 7]).max() <= axy * (1 + eps)
     assert np.abs(r[:, 8]).max() <= az * (1 + eps)
-    assert np.hypot(r[:, 9], r[:, 10]).max() <= jerk * (1 + eps)
-    assert np.abs(r[:, 11]).max() <= jerk * (1 + eps)
+    # the jerk limit in force is max(max_jerk, 2 x max_accel / s)
+    assert np.hypot(r[:, 9], r[:, 10]).max() <= max(jerk, 2 * axy) * (1 + eps)
+    assert np.abs(r[:, 11]).max() <= max(jerk, 2 * az) * (1 + eps)
     if dist > 1e-3:
         along = (r[:, 0] * north + r[:, 1] * east) / dist
         assert along.max() <= dist + 1e-6
