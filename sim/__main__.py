@@ -198,6 +198,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CliError as exc:
         print(f"perimeter-sim: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # interrupted while starting up
+        return 0
+    server.install_signal_handlers()  # before the ready line: a signal right after it must stop us cleanly
     host, port = server.address
     outs = ",".join(f"{h}:{p}" for h, p in server.config.outs) or "none"
     print(

@@ -188,6 +188,11 @@ class VehicleServer:
         self.sock.setblocking(False)
         self.address: Address = self.sock.getsockname()
         self._stop = False
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+        self._old_handlers: dict[int, object] = {}
+        self._old_wakeup = -1
         self._last_sig_warn_s = -math.inf
         self._sig_dropped_reported = 0
 
@@ -333,20 +338,29 @@ class VehicleServer:
         """Ask the loop to end (signal handler)."""
         self._stop = True
 
+    def install_signal_handlers(self) -> None:
+        """Route SIGINT/SIGTERM to a clean stop (call before announcing readiness)."""
+        if self._old_handlers:
+            return
+        self._old_wakeup = signal.set_wakeup_fd(self._wake_w.fileno())
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old_handlers[sig] = signal.signal(sig, self.request_stop)
+
+    def _restore_signal_handlers(self) -> None:
+        if not self._old_handlers:
+            return
+        signal.set_wakeup_fd(self._old_wakeup)
+        for sig, handler in self._old_handlers.items():
+            signal.signal(sig, handler)
+        self._old_handlers.clear()
+
     def run(self, *, install_signals: bool = True) -> int:
         """Serve until SIGINT/SIGTERM; returns the exit code (0)."""
         sel = selectors.DefaultSelector()
-        wake_r, wake_w = socket.socketpair()
-        wake_r.setblocking(False)
-        wake_w.setblocking(False)
-        old_handlers = {}
-        old_wakeup = -1
         if install_signals:
-            old_wakeup = signal.set_wakeup_fd(wake_w.fileno())
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                old_handlers[sig] = signal.signal(sig, self.request_stop)
+            self.install_signal_handlers()
         sel.register(self.sock, selectors.EVENT_READ, "sock")
-        sel.register(wake_r, selectors.EVENT_READ, "wake")
+        sel.register(self._wake_r, selectors.EVENT_READ, "wake")
         try:
             self._emit_due()  # telemetry due at t = 0 (to --out listeners)
             while not self._stop:
@@ -356,20 +370,20 @@ class VehicleServer:
                         self._drain_socket()
                     else:
                         try:
-                            while wake_r.recv(512):
+                            while self._wake_r.recv(512):
                                 pass
                         except (BlockingIOError, InterruptedError):
                             pass
         finally:
-            if install_signals:
-                signal.set_wakeup_fd(old_wakeup)
-                for sig, h in old_handlers.items():
-                    signal.signal(sig, h)
+            self._restore_signal_handlers()
             sel.close()
-            wake_r.close()
-            wake_w.close()
-            self.sock.close()
+            self.close()
         return 0
+
+    def close(self) -> None:
+        """Close the sockets."""
+        for s in (self._wake_r, self._wake_w, self.sock):
+            s.close()
 
     def _run_due_ticks(self) -> float:
         """Run the realtime ticks that are due; return the select timeout in wall seconds."""
