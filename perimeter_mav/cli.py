@@ -89,6 +89,31 @@ def _cmd_bench(args: argparse.Namespace) -> int:
                 f"(median of 5 runs over {int(result['vector_configs'])} random configurations)"
             )
         return 0
+    if args.what == "loop":
+        from perimeter_mav.bench.loop import run as run_loop
+
+        result = run_loop()
+        if args.json:
+            print(json.dumps(result))
+        else:
+            print(
+                f"decision latency: median {result['decision_latency_us_median']:.0f} us, "
+                f"p99 {result['decision_latency_us_p99']:.0f} us (newer state in -> setpoints out)"
+            )
+            print(
+                f"game in lockstep: {result['game_realtime_factor']:.1f}x real time (median of 3 demo games)"
+            )
+        return 0
+    if args.what == "sim":
+        from perimeter_mav.bench.sim import run as run_sim
+
+        result = run_sim()
+        if args.json:
+            print(json.dumps(result))
+        else:
+            for key, value in result.items():
+                print(f"{key}: {value:.1f}")
+        return 0
     raise CliError(f"perimeter-mav bench: unknown benchmark {args.what!r}")
 
 
@@ -261,7 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
     play.set_defaults(func=_cmd_play)
 
     bench = sub.add_parser("bench", help="benchmarks", allow_abbrev=False)
-    bench.add_argument("what", choices=["solver"], help="what to measure")
+    bench.add_argument("what", choices=["solver", "sim", "loop"], help="what to measure")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.set_defaults(func=_cmd_bench)
     return parser

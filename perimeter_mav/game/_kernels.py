@@ -215,6 +215,7 @@ def warm_up() -> None:
         kernel(one * 0.9, one * 0.9, one * 2.0, one, one, np.empty(1), np.empty(1), np.empty(1, np.int8))
     target_times(1.0, 0.9, 0.9, 2.0, 1.0, 1.0, 1.0)
     first_invalid(one, one, one * 2.0, one, one)
+    solve_far_side(0.01, 0.2, 2.0, 1.0, 1.0)
 
 
 @njit(cache=True, fastmath=False)

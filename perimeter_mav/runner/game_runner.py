@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import selectors
 import statistics
 import time
 from collections.abc import Callable
@@ -23,6 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from perimeter_mav.game.breaching import warm_up
 from perimeter_mav.game.frames import relative_config
 from perimeter_mav.game.pointgame import PointGameConfig, l_d_over_R, l_s_over_R, play_point_game
 from perimeter_mav.geo import GeoOrigin
@@ -36,6 +38,7 @@ from perimeter_mav.telemetry.base import NullRecorder, Recorder
 FloatArray = NDArray[np.float64]
 
 
+LOCKSTEP_TIMEOUT_S = 5.0  # a lockstep vehicle that does not answer an advance within this is lost
 RADIAL_GAIN_PER_S = 1.0  # velocity mode: m/s of correction per metre off the hemisphere / flight level
 
 
@@ -130,27 +133,70 @@ class GameRunner:
         # Setpoints re-sent on every step while the start procedure blocks (PX4 leaves OFFBOARD after
         # COM_OF_LOSS_T without them, ArduPilot's velocity targets time out).
         self._stream: dict[str, FloatArray] = {}
+        self._advance_in_flight = False
+        self._sel = selectors.DefaultSelector()
+        for link in (defender, intruder):
+            self._sel.register(link.fileno(), selectors.EVENT_READ)
 
     # ----------------------------------------------------------------- time
-    def step(self) -> None:
-        """Let time pass by one loop period: lockstep advance of both, or wait for realtime data."""
+    def _wait_any(self, timeout_s: float) -> None:
+        """Wait until either link has data (or the timeout), then decode everything on both."""
+        if timeout_s > 0:
+            self._sel.select(timeout_s)
+        self.d.link.pump()
+        self.a.link.pump()
+
+    def _collect_acks(self) -> None:
+        """Wait for the ACKs of the advance in flight (lockstep)."""
+        links = (self.d.link, self.a.link)
+        deadline = time.monotonic() + LOCKSTEP_TIMEOUT_S
+        while not all(link.advance_done() for link in links):
+            if time.monotonic() > deadline:
+                silent = [lk.name for lk in links if not lk.advance_done()]
+                raise LinkLostError(
+                    f"{', '.join(silent)}: no answer to the lockstep advance within {LOCKSTEP_TIMEOUT_S:g} s"
+                )
+            self._wait_any(0.05)
+        self._advance_in_flight = False
+
+    def step(self, *, fresh_states: bool = False) -> None:
+        """Let time pass by one loop period: lockstep advance of both, or wait for realtime data.
+
+        Lockstep: asks both vehicles to advance and, by default, waits for both acknowledgements (all of
+        the period's telemetry is in). With ``fresh_states`` it returns as soon as both vehicles' positions
+        stamped at the end of the period have arrived (the game loop decides then; the acknowledgements are
+        collected before the next advance).
+        """
         links = (self.d.link, self.a.link)
         if self.lockstep:
+            if self._advance_in_flight:
+                self._collect_acks()
             for link in links:
                 link.advance(self.s.dt_s)
-            deadline = time.monotonic() + 5.0
-            while not all(link.advance_done() for link in links):
-                if time.monotonic() > deadline:
-                    silent = [lk.name for lk in links if not lk.advance_done()]
-                    raise LinkLostError(f"{', '.join(silent)}: no answer to the lockstep advance within 5 s")
-                for link in links:
-                    link.wait(0.0 if link.advance_done() else 0.002)
+            self._advance_in_flight = True
             self.sim_time_s += self.s.dt_s
+            if fresh_states:
+                deadline = time.monotonic() + LOCKSTEP_TIMEOUT_S
+                t_end = [lk.local.t_vehicle_s + self.s.dt_s - 0.5e-3 if lk.local else 0.0 for lk in links]
+
+                def fresh() -> bool:
+                    return all(
+                        lk.local is not None and lk.local.t_vehicle_s >= t
+                        for lk, t in zip(links, t_end, strict=True)
+                    )
+
+                while not fresh():
+                    if all(lk.advance_done() for lk in links):
+                        break  # the period's telemetry is all in (stream not aligned): use the latest
+                    if time.monotonic() > deadline:
+                        raise LinkLostError("no positions after the lockstep advance within 5 s")
+                    self._wait_any(0.05)
+            else:
+                self._collect_acks()
         else:
             end = time.monotonic() + self.s.dt_s
             while (left := end - time.monotonic()) > 0:
-                self.d.link.wait(min(left, 0.005))
-                self.a.link.pump()
+                self._wait_any(min(left, 0.005))
             self.sim_time_s += self.s.dt_s
         for role, pos in self._stream.items():
             self.send_setpoint(self.d if role == "defender" else self.a, pos)
@@ -161,14 +207,6 @@ class GameRunner:
             self._last_hb_s = now
         for link in links:
             link.check_alive()
-
-    def _pump_for(self, agent: _Agent) -> Callable[[], None]:
-        """A pump for blocking link calls: keeps lockstep time going for both vehicles."""
-
-        def pump() -> None:
-            self.step()
-
-        return pump
 
     def _event(self, text: str) -> None:
         self.events.append({"t_s": round(self.sim_time_s, 6), "text": text})
@@ -213,7 +251,9 @@ class GameRunner:
                 f"{agent.role}: {agent.link.flavour} sysid {hb.sysid} comp {hb.compid} "
                 f"({'rover' if agent.link.is_rover else 'air'}) in {agent.link.mode_name}"
             )
-        rate = max(self.s.loop_rate_hz * 2.0, 50.0)
+        # Lockstep: positions at the loop rate, aligned with the end of each advance; realtime: faster than
+        # the loop so that a fresh state is always near.
+        rate = self.s.loop_rate_hz if self.lockstep else max(self.s.loop_rate_hz * 2.0, 50.0)
         for agent in (self.d, self.a):
             link = agent.link
             pump = self.step if self.lockstep else None
@@ -313,6 +353,7 @@ class GameRunner:
         s = self.s
         R = s.R_m
         t0 = self.sim_time_s
+        warm_up()  # compile / load the solver kernels before the clock starts
         self._event("game start")
         self.rec.scene(R_m=R, fence_radius_m=s.fence_radius, fence_altitude_m=s.fence_altitude)
         self.stats.wall_start_s = time.monotonic()
@@ -320,7 +361,7 @@ class GameRunner:
         base_record: dict[str, Any] | None = None
         last_seq = (-1, -1)
         while True:
-            self.step()
+            self.step(fresh_states=True)
             dl, al = self.d.link.local, self.a.link.local
             assert dl is not None and al is not None
             if not self.lockstep and (dl.seq, al.seq) == last_seq:
@@ -409,6 +450,7 @@ class GameRunner:
                 },
             )
             prev = (t, pd, pa_ground)
+            self.stats.t_game_s = t
 
     def _terminal_record(
         self,
@@ -467,7 +509,10 @@ class GameRunner:
             if self.d.link.heartbeat is not None or self.a.link.heartbeat is not None:
                 with contextlib.suppress(KeyboardInterrupt):
                     self.hold_both()
-        result.update(self.metrics(terminal))
+        outcome = self.metrics(terminal)
+        if "terminal_event" in result:  # interrupted / link lost / aborted: keep the reason
+            outcome.pop("terminal_event", None)
+        result.update(outcome)
         result["events"] = self.events
         return result
 

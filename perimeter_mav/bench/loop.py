@@ -1,0 +1,35 @@
+"""``perimeter-mav bench loop``: the cross-feedback loop against two lockstep perimeter-sim processes.
+
+Decision latency: from the arrival of the newer of the two paired states to the last setpoint of the tick
+leaving the socket (both players decide in that interval). Game real-time factor: game time over wall time of
+the game phase (start procedure excluded), with both vehicles stepping in lockstep over loopback UDP.
+"""
+
+from __future__ import annotations
+
+import statistics
+from importlib.resources import files
+
+from perimeter_mav.runner.demo import run_sim_game
+from perimeter_mav.runner.scenario import load_scenario
+
+
+def run(repeats: int = 3, autopilot: str = "ardupilot") -> dict[str, float]:
+    """Median over ``repeats`` demo games of the loop's figures."""
+    scenario = load_scenario(str(files("mission") / "demo.toml"))
+    med, p99, rtf = [], [], []
+    for _ in range(repeats):
+        res = run_sim_game(scenario, lockstep=True, autopilot=autopilot, log=lambda _m: None)
+        loop = res["loop"]
+        if not loop.get("ticks"):
+            raise RuntimeError(f"the benchmark game did not run: {res.get('error')}")
+        med.append(loop["decision_latency_us_median"])
+        p99.append(loop["decision_latency_us_p99"])
+        rtf.append(loop["realtime_factor"])
+    return {
+        "decision_latency_us_median": statistics.median(med),
+        "decision_latency_us_p99": statistics.median(p99),
+        "game_realtime_factor": statistics.median(rtf),
+        "games": float(repeats),
+        "loop_rate_hz": scenario.loop_rate_hz,
+    }

@@ -1,0 +1,96 @@
+"""Scenario validation, endpoint parsing and the NED <-> game frame maps (pure, no sockets)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from perimeter_mav.geo import GeoOrigin
+from perimeter_mav.link import EndpointError, GameFrameMap, parse_endpoint
+from perimeter_mav.runner.scenario import ScenarioError, from_mapping, load_scenario
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+def test_demo_scenario_is_the_papers_configuration():
+    s = load_scenario(REPO / "mission" / "demo.toml")
+    assert s.R_m == 10.0
+    assert (s.psi0_rad, s.phi0_rad, s.r0_m) == (0.9, pytest.approx(0.3 * math.pi), 2 * s.R_m)
+    assert s.nu == 1.0
+
+
+@pytest.mark.parametrize(
+    ("data", "needle"),
+    [
+        ({"game": {"R_m": -1.0}}, "R_m"),
+        ({"game": {"r0_m": 5.0}}, "game.r0_m"),
+        ({"game": {"nu": 1.5}}, "game.nu"),
+        ({"game": {"z0": [0.1, 0.2]}}, "game.z0"),
+        ({"game": {"warp": 9}}, "game.warp"),
+        ({"defender": {"strategy": "kamikaze"}}, "defender.strategy"),
+        ({"control": {"mode": "teleport"}}, "command_mode"),
+        ({"site": {"center": [100.0, 0.0, 0.0]}}, "site.center"),
+        ({"weather": {}}, "[weather]"),
+        ({"game": {"r0_over_R": 0.5}}, "r0_over_R"),
+    ],
+)
+def test_bad_scenarios_name_the_key(data, needle):
+    with pytest.raises(ScenarioError) as info:
+        from_mapping(data)
+    assert needle in str(info.value)
+
+
+def test_r0_over_R_and_missing_file(tmp_path):
+    assert from_mapping({"game": {"R_m": 3.0, "r0_over_R": 2.0}}).r0_m == 6.0
+    with pytest.raises(ScenarioError, match="does not exist"):
+        load_scenario(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[game\nR_m = 3")
+    with pytest.raises(ScenarioError, match="not valid TOML"):
+        load_scenario(bad)
+
+
+@pytest.mark.parametrize(
+    ("url", "kind", "host", "port"),
+    [
+        ("udpin:0.0.0.0:14550", "udpin", "0.0.0.0", 14550),
+        ("udp:127.0.0.1:14540", "udpin", "127.0.0.1", 14540),
+        ("udpout:127.0.0.1:14560", "udpout", "127.0.0.1", 14560),
+        ("tcp:localhost:5760", "tcp", "localhost", 5760),
+    ],
+)
+def test_endpoint_forms(url, kind, host, port):
+    ep = parse_endpoint(url)
+    assert (ep.kind, ep.host, ep.port) == (kind, host, port)
+
+
+def test_serial_endpoint_and_errors():
+    ep = parse_endpoint("/dev/ttyACM0:921600")
+    assert (ep.kind, ep.device, ep.baud) == ("serial", "/dev/ttyACM0", 921600)
+    assert parse_endpoint("serial:/dev/ttyUSB0").baud == 57600
+    for bad in ("udpin:14550", "ftp:1.2.3.4:21", "udpout:127.0.0.1:70000", "tcp:host:x", "nonsense"):
+        with pytest.raises(EndpointError, match="accepted"):
+            parse_endpoint(bad)
+
+
+def test_frame_map_is_exact_against_geodetic_round_trips():
+    center = GeoOrigin(-35.363261, 149.165230, 584.0)
+    # a vehicle whose origin is 40 m east, 25 m north and 2 m above the centre
+    lat, lon, alt = center.from_enu(np.array([40.0, 25.0, 2.0]))
+    vehicle = GeoOrigin(lat, lon, alt)
+    fmap = GameFrameMap(center, vehicle)
+    np.testing.assert_allclose(fmap.b, [40.0, 25.0, 2.0], atol=1e-6)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        ned = rng.uniform(-300, 300, 3)
+        via_geo = center.to_enu(*vehicle.from_ned(ned))
+        np.testing.assert_allclose(fmap.ned_to_game(ned), via_geo, atol=1e-6)
+        np.testing.assert_allclose(fmap.game_to_ned(fmap.ned_to_game(ned)), ned, atol=1e-9)
+        vel = rng.uniform(-5, 5, 3)
+        np.testing.assert_allclose(fmap.game_vel_to_ned(fmap.ned_vel_to_game(vel)), vel, atol=1e-12)
+    # NED north is game +y, NED down is game -z (near the origin the rotation is the axis swap)
+    np.testing.assert_allclose(fmap.ned_vel_to_game(np.array([1.0, 0.0, 0.0])), [0, 1, 0], atol=1e-5)
+    np.testing.assert_allclose(fmap.ned_vel_to_game(np.array([0.0, 0.0, 1.0])), [0, 0, -1], atol=1e-5)
