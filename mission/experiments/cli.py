@@ -1,0 +1,312 @@
+"""``perimeter-mav experiment scale|compare``: run an experiment, resumably, in parallel, with a report.
+
+:func:`experiment_main` is the whole command; :func:`build_experiment_parser` adds the ``experiment``
+subcommand to the CLI's subparsers. Results go to ``DIR`` (default ``results/experiments/WHICH-MODEL``):
+``results.jsonl`` (appended per run), ``results.csv`` / ``results.json`` (one row per run),
+``summary.csv`` / ``summary.json``, the PNG plots, ``traj/*.npz`` and ``report.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from mission.experiments import compare, scale
+from mission.experiments.runs import RunSpec, execute, worker_init
+from mission.experiments.store import ResultStore, write_csv
+
+DEFAULT_TRIALS = {("scale", "point"): 1, ("scale", "sim"): 3, ("compare", "point"): 1, ("compare", "sim"): 1}
+
+
+def _specs(which: str, model: str, trials: int, radii: list[float] | None) -> list[RunSpec]:
+    if which == "scale":
+        return scale.specs(model, list(radii) if radii else list(scale.RADII_M), trials)
+    return compare.specs(model, trials)
+
+
+def run_specs(
+    specs: list[RunSpec],
+    store: ResultStore,
+    *,
+    workers: int,
+    desc: str,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+) -> tuple[int, int, bool]:
+    """Run every spec not yet done; returns (ok, failed, interrupted). Rows are stored as they finish."""
+    done = store.done_keys()
+    todo = [s for s in specs if s.key not in done]
+    ok = failed = 0
+    interrupted = False
+    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="run", dynamic_ncols=True)
+
+    def take(row: dict[str, Any]) -> None:
+        nonlocal ok, failed, interrupted
+        if row.get("status") == "interrupted":
+            interrupted = True
+            return  # not recorded: the run is redone on resume
+        store.append(row)
+        if row.get("status") == "ok":
+            ok += 1
+        else:
+            failed += 1
+            tqdm.write(f"run {row['key']} failed: {row.get('error')}")
+        bar.update(1)
+        if on_row is not None:
+            on_row(row)
+
+    try:
+        if workers <= 1 or len(todo) <= 1:
+            for spec in todo:
+                take(execute(spec, str(store.dir)))
+                if interrupted:
+                    break
+        else:
+            _run_pool(todo, store, workers, take)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+    return ok, failed, interrupted
+
+
+def _run_pool(
+    todo: list[RunSpec], store: ResultStore, workers: int, take: Callable[[dict[str, Any]], None]
+) -> None:
+    ctx = get_context("spawn")
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=worker_init)
+    futures: dict[Future[dict[str, Any]], RunSpec] = {}
+    try:
+        futures = {ex.submit(execute, spec, str(store.dir)): spec for spec in todo}
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                take(_row_of(fut, futures[fut]))
+    except KeyboardInterrupt:
+        tqdm.write(
+            "interrupted: stopping the runs in flight (their vehicles are put in hold and stopped) ..."
+        )
+        for fut in futures:
+            fut.cancel()
+        for proc in list(getattr(ex, "_processes", {}).values()):  # forward Ctrl-C if only we got it
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(proc.pid, signal.SIGINT)
+        running = [f for f in futures if not f.cancelled()]
+        deadline = time.monotonic() + 60.0
+        for fut in running:
+            try:
+                row = fut.result(timeout=max(deadline - time.monotonic(), 0.1))
+            except BaseException:
+                continue
+            if not fut.done() or row.get("status") == "interrupted":
+                continue
+            take(row)
+        raise
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _row_of(fut: Future[dict[str, Any]], spec: RunSpec) -> dict[str, Any]:
+    try:
+        return fut.result()
+    except BaseException as exc:  # a worker that died: record the failure, redo on resume
+        return {"key": spec.key, "experiment": spec.experiment, "model": spec.model, "status": "failed",
+                "error": f"worker: {type(exc).__name__}: {exc}", "wall_s": 0.0}  # fmt: skip
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _md_table(rows: list[dict[str, Any]], columns: list[str]) -> str:
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(_fmt(r.get(c)) for c in columns) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def write_outputs(which: str, model: str, store: ResultStore, elapsed_s: float, note: str = "") -> list[str]:
+    """Summary tables, plots and ``report.md`` from the rows stored so far."""
+    out = store.dir
+    rows = store.rows()
+    failed = store.rows(status="failed")
+    if which == "scale":
+        table = scale.summary(rows)
+        plots = scale.plot(rows, table, out, model) if rows else []
+        cols = ["R_m", "runs", "intruder_wins", "l_d_over_R_mean", "l_d_over_R_std", "l_d_over_R_min",
+                "l_d_over_R_max", "first_order_l_d_over_R", "t_final_s_mean", "wall_s_mean"]  # fmt: skip
+        title = "Parametric analysis over scale (paper Figs. 7, 8)"
+    else:
+        table = compare.summary(rows)
+        plots = compare.plot(table, out, model) if rows else []
+        cols = ["config", "reading", "psi0_rad", "phi0_rad", "r0_over_R", "optimal_l_s_over_R_mean",
+                "baseline_l_s_over_R_mean", "optimal_first_order_l_s_over_R", "baseline_first_order_l_s_over_R",
+                "optimal_defender_wins", "baseline_defender_wins", "baseline_better", "first_order_baseline_better"]  # fmt: skip
+        title = "Comparative study of strategies (paper Fig. 9)"
+    (out / "summary.json").write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
+    write_csv(out / "summary.csv", table)
+    walls = [float(r.get("wall_s") or 0.0) for r in rows]
+    lines = [
+        f"# {title}: model `{model}`",
+        "",
+        f"{len(rows)} completed runs, {len(failed)} failed (retried on the next invocation); this invocation "
+        f"took {elapsed_s:.1f} s; run wall time total {sum(walls):.1f} s, mean {sum(walls) / max(len(walls), 1):.2f} s. "
+        "What is run and why: docs/experiments.md. Every run: `results.csv` / `results.json`.",
+        "",
+    ]
+    if note:
+        lines += [note, ""]
+    lines += ["## Summary", "", _md_table(table, cols), ""]
+    for p in plots:
+        lines += [f"![{p}]({p})", ""]
+    if failed:
+        lines += ["## Failed runs", ""] + [f"- `{r['key']}`: {r.get('error')}" for r in failed[:20]] + [""]
+    (out / "report.md").write_text("\n".join(lines), encoding="utf-8")
+    return ["results.csv", "results.json", "summary.csv", "summary.json", "report.md", *plots]
+
+
+def experiment_main(
+    which: str,
+    *,
+    model: str,
+    trials: int | None,
+    radii: list[float] | None,
+    workers: int,
+    out_dir: str,
+    rrd: bool,
+) -> int:
+    """Run experiment ``which`` ("scale" or "compare") on ``model`` ("point" or "sim"); 0 if complete.
+
+    Exit codes: 0 every run done, 1 some runs failed, 130 interrupted (what finished is kept: rerun the
+    same command to resume), 2 bad arguments.
+    """
+    if which not in ("scale", "compare"):
+        print(f"perimeter-mav experiment: unknown experiment {which!r}: scale or compare", file=sys.stderr)
+        return 2
+    if model not in ("point", "sim"):
+        print(f"perimeter-mav experiment: --model {model!r}: point or sim", file=sys.stderr)
+        return 2
+    if trials is not None and trials < 1:
+        print(f"perimeter-mav experiment: --trials {trials}: must be >= 1", file=sys.stderr)
+        return 2
+    if radii is not None and (not radii or any(not (r > 0 and r < 1e5) for r in radii)):
+        print(f"perimeter-mav experiment: --radii {radii}: positive radii in metres", file=sys.stderr)
+        return 2
+    if radii is not None and which != "scale":
+        print("perimeter-mav experiment: --radii applies to the scale experiment only", file=sys.stderr)
+        return 2
+    if workers < 1:
+        print(f"perimeter-mav experiment: --workers {workers}: must be >= 1", file=sys.stderr)
+        return 2
+    note = ""
+    if rrd:
+        import perimeter_mav.telemetry as telemetry
+
+        if hasattr(telemetry, "make_recorder"):
+            note = (
+                "--rrd: Rerun recording is offered by perimeter_mav.telemetry but not wired into sweeps yet."
+            )
+        else:
+            note = (
+                "--rrd: Rerun recording is not available yet (perimeter_mav.telemetry has no make_recorder)."
+            )
+        print(note)
+    n_trials = trials if trials is not None else DEFAULT_TRIALS[(which, model)]
+    specs = _specs(which, model, n_trials, radii)
+    store = ResultStore(out_dir, which, model)
+    t0 = time.monotonic()
+    ok, failed, interrupted = run_specs(specs, store, workers=workers, desc=f"{which} ({model})")
+    files = write_outputs(which, model, store, time.monotonic() - t0, note)
+    print(f"{which} ({model}): {ok} runs done now, {failed} failed, {len(store.done_keys() & {s.key for s in specs})}"
+          f"/{len(specs)} complete; outputs in {out_dir}: {', '.join(files)}")  # fmt: skip
+    if interrupted:
+        print("interrupted: completed runs are saved; rerun the same command to resume", file=sys.stderr)
+        return 130
+    return 1 if failed else 0
+
+
+def _radii(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.replace(" ", "").split(",") if v]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: comma-separated radii in metres, e.g. 3,10,100"
+        ) from None
+    if not values:
+        raise argparse.ArgumentTypeError(f"{text!r}: at least one radius")
+    return values
+
+
+def _cmd_experiment(args: argparse.Namespace) -> int:
+    out = args.out or str(Path("results") / "experiments" / f"{args.which}-{args.model}")
+    return experiment_main(
+        args.which,
+        model=args.model,
+        trials=args.trials,
+        radii=args.radii,
+        workers=args.workers,
+        out_dir=out,
+        rrd=args.rrd,
+    )
+
+
+def build_experiment_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``experiment`` subcommand to an argparse subparsers object; returns its parser.
+
+    ``experiment scale|compare [--model point|sim] [--trials N] [--radii LIST] [--workers N] [--out DIR]
+    [--rrd]``; its ``func`` default takes the parsed Namespace and returns the exit code.
+    """
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "experiment",
+        help="the paper's experiments: scale (Figs. 7, 8) or compare (Fig. 9), resumable",
+        description="Run the paper's parametric analysis over scale or its comparative study of strategies "
+        "on the first-order game (point) or the full stack (sim). Rerun the same command to resume.",
+        allow_abbrev=False,
+    )
+    p.add_argument("which", choices=["scale", "compare"], help="which experiment")
+    p.add_argument("--model", choices=["point", "sim"], default="point", help="world model (default point)")
+    p.add_argument(
+        "--trials",
+        type=int,
+        default=None,
+        help="trials per radius / configuration (default: sim scale 3, else 1)",
+    )
+    p.add_argument(
+        "--radii",
+        type=_radii,
+        default=None,
+        metavar="LIST",
+        help="scale: radii in metres, e.g. 3,10,100 (default: the 22 radii)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=max(1, min(3, (os.cpu_count() or 1) + 1)),
+        help="parallel runs (default 3)",
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="output directory (default results/experiments/WHICH-MODEL)",
+    )
+    p.add_argument("--rrd", action="store_true", help="record the runs with Rerun (when telemetry offers it)")
+    p.set_defaults(func=_cmd_experiment)
+    return p

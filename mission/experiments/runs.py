@@ -1,0 +1,272 @@
+"""Run specifications of both experiments and the function that executes one run on either model.
+
+A :class:`RunSpec` is everything one run needs, picklable for the worker processes; :func:`execute` turns
+it into one flat result-table row (scenario fields, seed, variation, every metric, the first-order
+reference, wall time). ``point`` is the first-order game of the game core (point particles, perfect
+control); ``sim`` the full stack on two lockstep ``perimeter-sim`` processes.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+import traceback
+from dataclasses import dataclass, replace
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perimeter_mav.game.breaching import solve
+from perimeter_mav.game.pointgame import PointGameConfig, l_s_over_R, play_point_game
+from perimeter_mav.runner.game_runner import scenario_dict
+from perimeter_mav.runner.scenario import Scenario, load_scenario, validate
+from perimeter_mav.strategy import GameParams, make_strategy
+
+# terminal reading of the comparative study -> (scenario game.terminal, game.l_s_event)
+READINGS: dict[str, tuple[str, str]] = {
+    "defender_base": ("defender_base", "defender_base"),
+    "capture": ("outcome", "capture"),
+}
+
+_BUSY = False  # worker: a run is in progress (Ctrl-C interrupts it; idle workers ignore Ctrl-C)
+
+
+@dataclass(frozen=True, slots=True)
+class RunSpec:
+    """One run of an experiment (see the module docstring)."""
+
+    experiment: str  # "scale" | "compare"
+    model: str  # "point" | "sim"
+    R_m: float
+    psi0_rad: float
+    phi0_rad: float
+    r0_m: float
+    trial: int = 0
+    seed: int = 0
+    config: str = ""  # compare: configuration id "C1".."C7"
+    strategy: str = "optimal"  # defender strategy
+    reading: str = "outcome"  # compare: "defender_base" | "capture"; scale: "outcome"
+    record_traj: bool = False
+    vary: bool = False  # sim: seeded variation on
+
+    @property
+    def key(self) -> str:
+        """The resume key: a rerun skips every key already in the results."""
+        if self.experiment == "scale":
+            return f"scale|{self.model}|R={self.R_m:g}|trial={self.trial}"
+        return f"compare|{self.model}|{self.config}|{self.strategy}|{self.reading}|trial={self.trial}"
+
+
+def base_scenario(experiment: str) -> Scenario:
+    """The experiment's base scenario (``mission/scale.toml`` or ``mission/compare.toml``)."""
+    return load_scenario(str(files("mission") / f"{experiment}.toml"))
+
+
+def scenario_for(spec: RunSpec) -> Scenario:
+    """The nominal scenario of a run (before the sim model's seeded variation)."""
+    s = base_scenario(spec.experiment)
+    s = replace(
+        s,
+        name=f"{s.name} [{spec.key}]",
+        R_m=spec.R_m,
+        psi0_rad=spec.psi0_rad,
+        phi0_rad=spec.phi0_rad,
+        r0_m=spec.r0_m,
+        defender_strategy=spec.strategy,
+    )
+    if spec.experiment == "compare":
+        terminal, l_s_event = READINGS[spec.reading]
+        s = replace(s, terminal=terminal, l_s_event=l_s_event)  # type: ignore[arg-type]
+    # time limit: three times a bound on the first-order game time (at least the file's)
+    t_bound_s = (s.r0_m - s.R_m) / s.intruder_speed_mps + math.pi * s.R_m / s.defender_speed_mps
+    s = replace(s, max_game_time_s=max(s.max_game_time_s, 3.0 * t_bound_s + 30.0))
+    return validate(s)
+
+
+def theory_l_d_over_R(s: Scenario) -> float:
+    """The first-order value of l_d / R under optimal play: ``v_D p(z0) / R`` (scale invariant)."""
+    sol = solve(s.psi0_rad, s.phi0_rad, s.r0_m, s.R_m, s.nu, v_D=s.defender_speed_mps)
+    return s.defender_speed_mps * sol.payoff_s / s.R_m
+
+
+def play_point(s: Scenario, *, record: bool) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
+    """The first-order game of a scenario (exactly the runner's first-order reference, with trajectories)."""
+    cfg = PointGameConfig(
+        R=s.R_m,
+        psi0=s.psi0_rad,
+        phi0=s.phi0_rad,
+        r0=s.r0_m,
+        v_D=s.defender_speed_mps,
+        v_A=s.intruder_speed_mps,
+        nu=s.nu,
+        dt_s=min(s.dt_s, 0.05),
+        end_on_defender_base=s.terminal == "defender_base",
+        l_s_event=s.l_s_event,
+    )
+    params = GameParams(
+        R=s.R_m,
+        nu=s.nu,
+        dl=cfg.v_D * cfg.dt_s,
+        dl_prime=cfg.v_A * cfg.dt_s,
+        v_D=cfg.v_D,
+        v_A=cfg.v_A,
+        defender_step="arc",
+    )
+    res = play_point_game(
+        cfg,
+        make_strategy("defender", s.defender_strategy, params),
+        make_strategy("intruder", s.intruder_strategy, params),
+        record=record,
+    )
+    base = res.events.get("defender_base")
+    out: dict[str, Any] = {
+        "winner": res.winner,
+        "terminal_event": res.terminal_event,
+        "t_final_s": res.t_final_s,
+        "l_d_over_R": res.l_d_over_R,
+        "l_s_over_R": res.l_s_over_R,
+        "t_defender_base_s": None if base is None else base.t_s,
+        "l_s_at_defender_base_over_R": None
+        if base is None
+        else l_s_over_R(base.defender_pos_g_m, base.intruder_pos_g_m, s.R_m),
+    }
+    traj = None
+    if record:
+        traj = {
+            "t_s": res.t_s,
+            "defender_pos_g_m": res.defender_traj_g_m,
+            "intruder_pos_g_m": res.intruder_traj_g_m,
+        }
+    return out, traj
+
+
+def _scenario_columns(s: Scenario) -> dict[str, Any]:
+    d = scenario_dict(s)
+    keep = (
+        "R_m",
+        "psi0_rad",
+        "phi0_rad",
+        "r0_m",
+        "nu",
+        "defender_strategy",
+        "intruder_strategy",
+        "defender_speed_mps",
+        "intruder_speed_mps",
+        "dl_m",
+        "dl_prime_m",
+        "loop_rate_hz",
+        "command_mode",
+        "terminal",
+        "l_s_event",
+        "max_game_time_s",
+    )
+    return {f"scn_{k}": d[k] for k in keep}
+
+
+def execute(spec: RunSpec, out_dir: str) -> dict[str, Any]:
+    """Run one spec; always returns a row (``status`` ok, failed or interrupted)."""
+    global _BUSY
+    _BUSY = True
+    t0 = time.monotonic()
+    row: dict[str, Any] = {
+        "key": spec.key,
+        "experiment": spec.experiment,
+        "model": spec.model,
+        "R_m": spec.R_m,
+        "trial": spec.trial,
+        "seed": spec.seed,
+        "config": spec.config,
+        "strategy": spec.strategy,
+        "reading": spec.reading,
+    }
+    try:
+        s = scenario_for(spec)
+        row["theory_l_d_over_R"] = theory_l_d_over_R(s) if spec.experiment == "scale" else None
+        nominal_fo, traj = play_point(s, record=spec.record_traj and spec.model == "point")
+        row.update({f"fo_nominal_{k}": v for k, v in nominal_fo.items()})
+        if spec.model == "point":
+            row.update(_scenario_columns(s))
+            metrics = nominal_fo
+            row.update(metrics)
+            row.update({f"fo_{k}": v for k, v in metrics.items()})
+            row["status"] = "ok"
+        else:
+            from mission.experiments.simrun import (
+                TrajectoryRecorder,
+                VariationModel,
+                apply_variation,
+                draw_variation,
+                run_sim_varied,
+            )
+
+            v = draw_variation(spec.seed, VariationModel() if spec.vary else None)
+            sv = apply_variation(s, v)
+            row.update(_scenario_columns(sv))
+            row.update(v.flat())
+            fo_run, _ = play_point(sv, record=False)  # first-order game of the varied scenario
+            row.update({f"fo_{k}": val for k, val in fo_run.items()})
+            rec = TrajectoryRecorder() if spec.record_traj else None
+            result = run_sim_varied(sv, v, recorder=rec)
+            for k in ("winner", "terminal_event", "t_final_s", "l_d_over_R", "l_s_over_R"):
+                row[k] = result.get(k)
+            base = result.get("defender_base")
+            row["t_defender_base_s"] = None if base is None else base["t_s"]
+            row["l_s_at_defender_base_over_R"] = (
+                None
+                if base is None
+                else l_s_over_R(np.asarray(base["defender_g_m"]), np.asarray(base["intruder_g_m"]), sv.R_m)
+            )
+            loop = result.get("loop") or {}
+            row["sim_ticks"] = loop.get("ticks")
+            row["sim_realtime_factor"] = loop.get("realtime_factor")
+            row["sim_game_wall_s"] = loop.get("wall_s")
+            starts = [e["t_s"] for e in result.get("events", []) if e["text"] == "game start"]
+            row["sim_start_procedure_s"] = starts[0] if starts else None
+            row["error"] = result.get("error")
+            if result.get("terminal_event") == "interrupted":
+                row["status"] = "interrupted"
+            elif result.get("error") or (
+                result.get("winner") is None and result.get("terminal_event") != "timeout"
+            ):
+                row["status"] = "failed"
+            else:
+                row["status"] = "ok"
+            if rec is not None:
+                traj = rec.arrays()
+        if traj is not None and row["status"] == "ok":
+            tdir = Path(out_dir) / "traj"
+            tdir.mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(tdir / f"{traj_name(spec.key)}.npz", **traj)
+    except KeyboardInterrupt:
+        row["status"] = "interrupted"
+    except Exception as exc:  # a failed run is recorded (and retried on resume), never fatal
+        row["status"] = "failed"
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        row["traceback"] = traceback.format_exc(limit=5)
+    finally:
+        _BUSY = False
+    row["wall_s"] = time.monotonic() - t0
+    return row
+
+
+def _on_sigint(signum: int, frame: object) -> None:
+    if _BUSY:
+        raise KeyboardInterrupt
+
+
+def worker_init() -> None:
+    """Worker process: Ctrl-C interrupts a run in progress (cleanly, vehicles stopped), else is ignored."""
+    signal.signal(signal.SIGINT, _on_sigint)
+
+
+def traj_name(spec_key: str) -> str:
+    """File stem of a run's trajectory under ``DIR/traj``."""
+    return spec_key.replace("|", "_").replace("=", "")
+
+
+def finite(x: Any) -> bool:
+    """Whether ``x`` is a finite number."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)

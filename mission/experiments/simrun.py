@@ -1,0 +1,252 @@
+"""One full-stack game for the experiments: two ``perimeter-sim`` processes, lockstep, seeded variation.
+
+This mirrors :func:`perimeter_mav.runner.demo.run_sim_game` but gives each vehicle its own extra
+arguments (the defender's airframe and autopilot parameters must not reach the rover) and wraps the links
+so that the positions the runner observes carry seeded sensor noise. Nothing in ``sim/`` or the runner is
+changed.
+
+What varies per trial (``Variation``; all of it is off for trial-free runs and for the ``point`` model):
+
+- hover error of the start point: the defender's start point is displaced on the hemisphere by
+  ``N(0, hover_sigma_m)`` along each tangent axis, the intruder's on the ground by ``N(0, hover_sigma_m)``
+  along each horizontal axis (through the scenario's ``z0``);
+- sensor noise: white ``N(0, noise_sigma_m)`` per axis on every LOCAL_POSITION_NED position the runner
+  receives from either vehicle;
+- speed tolerance: each player's commanded speed is the nominal one times ``1 + N(0, speed_sigma)``,
+  clipped to +-3 sigma, while the strategies keep assuming ``nu`` of the scenario;
+- motor tolerances of the defender: rotor thrust coefficient times ``1 + N(0, thrust_sigma)`` and motor
+  time constant times ``1 + N(0, motor_tau_sigma)`` (each clipped to +-3 sigma), through a perturbed copy
+  of the ``quad_paper`` airframe passed with ``--airframe``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tempfile
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perimeter_mav.link.vehicle_link import VehicleLink
+from perimeter_mav.runner.demo import sim_homes
+from perimeter_mav.runner.game_runner import GameRunner
+from perimeter_mav.runner.processes import sim_pair
+from perimeter_mav.runner.scenario import Scenario, validate
+
+# Start-procedure speed limits of the defender (ArduPilot names, cm/s). They only bind while the defender
+# flies to its start point: in the game it is commanded at v_D <= 1 m/s, well below the defaults (5 m/s
+# horizontal, 2.5 m/s up, 1.5 m/s down), and the acceleration limits are left alone.
+FAST_START_PARAMS: tuple[str, ...] = ("WPNAV_SPEED=1000", "WPNAV_SPEED_UP=1000")
+
+
+@dataclass(frozen=True, slots=True)
+class VariationModel:
+    """How much each seeded variation varies (standard deviations; see the module docstring)."""
+
+    hover_sigma_m: float = 0.05
+    noise_sigma_m: float = 0.02
+    speed_sigma: float = 0.01
+    thrust_sigma: float = 0.02
+    motor_tau_sigma: float = 0.10
+
+
+@dataclass(frozen=True, slots=True)
+class Variation:
+    """The variation drawn for one run (all zeros / ones: none)."""
+
+    seed: int
+    defender_tangent_m: tuple[float, float] = (0.0, 0.0)  # (along azimuth, along elevation)
+    intruder_offset_m: tuple[float, float] = (0.0, 0.0)  # (radial, along azimuth)
+    noise_sigma_m: float = 0.0
+    defender_speed_factor: float = 1.0
+    intruder_speed_factor: float = 1.0
+    thrust_factor: float = 1.0
+    motor_tau_factor: float = 1.0
+
+    @property
+    def active(self) -> bool:
+        """Whether anything differs from the nominal run."""
+        return self != Variation(self.seed)
+
+    def flat(self) -> dict[str, float]:
+        """The variation as flat result-table columns (``var_*``)."""
+        d = asdict(self)
+        d.pop("seed")
+        out: dict[str, float] = {}
+        for k, v in d.items():
+            if isinstance(v, tuple):
+                for i, x in enumerate(v):
+                    out[f"var_{k}_{i}"] = float(x)
+            else:
+                out[f"var_{k}"] = float(v)
+        return out
+
+
+def draw_variation(seed: int, model: VariationModel | None) -> Variation:
+    """The seeded variation of one run; ``model=None`` gives the nominal run."""
+    if model is None:
+        return Variation(seed)
+    rng = np.random.default_rng(seed)
+
+    def factor(sigma: float) -> float:
+        return float(1.0 + sigma * np.clip(rng.standard_normal(), -3.0, 3.0))
+
+    return Variation(
+        seed=seed,
+        defender_tangent_m=tuple(float(v) for v in rng.normal(0.0, model.hover_sigma_m, 2)),  # type: ignore[arg-type]
+        intruder_offset_m=tuple(float(v) for v in rng.normal(0.0, model.hover_sigma_m, 2)),  # type: ignore[arg-type]
+        noise_sigma_m=model.noise_sigma_m,
+        defender_speed_factor=factor(model.speed_sigma),
+        intruder_speed_factor=factor(model.speed_sigma),
+        thrust_factor=factor(model.thrust_sigma),
+        motor_tau_factor=factor(model.motor_tau_sigma),
+    )
+
+
+def apply_variation(s: Scenario, v: Variation) -> Scenario:
+    """The scenario with the start-point hover error and the speed tolerances applied."""
+    if not v.active:
+        return s
+    east_m, up_m = v.defender_tangent_m
+    radial_m, side_m = v.intruder_offset_m
+    R = s.R_m
+    dpsi_d = east_m / (R * max(math.cos(s.phi0_rad), 1e-6))
+    phi0 = min(max(s.phi0_rad + up_m / R, 0.0), math.pi / 2)
+    r0 = s.r0_m + radial_m
+    dpsi_a = side_m / r0
+    return validate(
+        replace(
+            s,
+            psi0_rad=s.psi0_rad + dpsi_a - dpsi_d,
+            phi0_rad=phi0,
+            r0_m=r0,
+            defender_speed_mps=s.defender_speed_mps * v.defender_speed_factor,
+            intruder_speed_mps=s.intruder_speed_mps * v.intruder_speed_factor,
+        )
+    )
+
+
+def perturbed_airframe(v: Variation, directory: Path) -> Path | None:
+    """A copy of the ``quad_paper`` airframe with the motor tolerances applied (``None``: nominal)."""
+    if v.thrust_factor == 1.0 and v.motor_tau_factor == 1.0:
+        return None
+    text = (files("sim") / "airframes" / "quad_paper.toml").read_text(encoding="utf-8")
+    for key, fac in (
+        ("thrust_coeff_n_per_radps2", v.thrust_factor),
+        ("motor_time_constant_s", v.motor_tau_factor),
+    ):
+        pattern = re.compile(rf"^({key}\s*=\s*)([0-9.eE+-]+)", re.MULTILINE)
+        match = pattern.search(text)
+        if match is None:
+            raise RuntimeError(f"airframe quad_paper.toml has no key {key}: cannot apply the tolerance")
+        value = float(match.group(2)) * fac
+        text = pattern.sub(lambda m, value=value: f"{m.group(1)}{value!r}", text, count=1)
+    path = directory / f"quad_paper_seed{v.seed}.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+class NoisyVehicleLink(VehicleLink):
+    """A VehicleLink whose LOCAL_POSITION_NED positions carry seeded white noise (the sensor model)."""
+
+    def __init__(self, url: str, *, name: str, noise_sigma_m: float, seed: int) -> None:
+        """Connect like :class:`VehicleLink`; ``noise_sigma_m`` per axis, ``seed`` for the generator."""
+        super().__init__(url, name=name)
+        self._noise_sigma_m = noise_sigma_m
+        self._noise_rng = np.random.default_rng(seed)
+
+    def _handle(self, msg: object) -> None:
+        before = self.local
+        super()._handle(msg)
+        if self._noise_sigma_m > 0.0 and self.local is not None and self.local is not before:
+            noisy = self.local.pos_ned_m + self._noise_rng.normal(0.0, self._noise_sigma_m, 3)
+            self.local = replace(self.local, pos_ned_m=noisy)
+
+
+class TrajectoryRecorder:
+    """A Recorder that keeps both vehicles' game-frame positions per tick (for the xyz-vs-time plots)."""
+
+    def __init__(self) -> None:
+        """Empty trajectories."""
+        self.t_s: list[float] = []
+        self.defender_pos_g_m: list[list[float]] = []
+        self.intruder_pos_g_m: list[list[float]] = []
+
+    def scene(self, *, R_m: float, fence_radius_m: float, fence_altitude_m: float) -> None:
+        """Not needed."""
+
+    def tick(self, t_s: float, tick: int, data: dict[str, Any]) -> None:
+        """Keep the two positions."""
+        self.t_s.append(float(t_s))
+        self.defender_pos_g_m.append([float(x) for x in data["defender_pos_g_m"]])
+        self.intruder_pos_g_m.append([float(x) for x in data["intruder_pos_g_m"]])
+
+    def event(self, t_s: float, text: str) -> None:
+        """Not needed."""
+
+    def close(self) -> None:
+        """Nothing to flush."""
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """``t_s`` (N,), ``defender_pos_g_m`` (N, 3), ``intruder_pos_g_m`` (N, 3)."""
+        return {
+            "t_s": np.asarray(self.t_s, dtype=float),
+            "defender_pos_g_m": np.asarray(self.defender_pos_g_m, dtype=float).reshape(-1, 3),
+            "intruder_pos_g_m": np.asarray(self.intruder_pos_g_m, dtype=float).reshape(-1, 3),
+        }
+
+
+def run_sim_varied(
+    s: Scenario,
+    v: Variation,
+    *,
+    recorder: Any = None,
+    log: Callable[[str], None] = lambda _m: None,
+    fast_start: bool = True,
+) -> dict[str, Any]:
+    """Play ``s`` (already varied by :func:`apply_variation`) on two lockstep sims; returns the result."""
+    d_home, a_home = sim_homes(s)
+    with tempfile.TemporaryDirectory(prefix="perimeter-exp-") as tmp:
+        airframe = perturbed_airframe(v, Path(tmp))
+        d_extra: list[str] = [f"--seed={v.seed}"]
+        if airframe is not None:
+            d_extra.append(f"--airframe={airframe}")
+        if fast_start:
+            for p in FAST_START_PARAMS:
+                d_extra.append(f"--param={p}")
+        common = ["--autopilot", "ardupilot", "--lockstep"]
+        d_args = [
+            "--vehicle",
+            "quad",
+            "--instance",
+            "0",
+            "--sysid",
+            "1",
+            f"--home={d_home}",
+            *common,
+            *d_extra,
+        ]
+        a_args = ["--vehicle", "rover", "--instance", "1", "--sysid", "2", f"--home={a_home}", *common]
+        a_args.append(f"--seed={v.seed}")
+        with sim_pair(d_args, a_args) as (dp, ap):
+            d = NoisyVehicleLink(dp.url, name="defender", noise_sigma_m=v.noise_sigma_m, seed=2 * v.seed + 1)
+            try:
+                a = NoisyVehicleLink(
+                    ap.url, name="intruder", noise_sigma_m=v.noise_sigma_m, seed=2 * v.seed + 2
+                )
+            except BaseException:
+                d.close()
+                raise
+            try:
+                runner = GameRunner(s, d, a, lockstep=True, recorder=recorder, log=log)
+                result = runner.run()
+            finally:
+                d.close()
+                a.close()
+    result["sim_args"] = {"defender": d_extra, "intruder": [f"--seed={v.seed}"]}
+    return result

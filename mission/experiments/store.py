@@ -1,0 +1,117 @@
+"""The results store: one JSON line per run appended and flushed to disk, CSV and JSON tables beside it.
+
+``results.jsonl`` is the record of truth: a row is appended (flushed and fsynced) the moment its run
+ends, so an interrupted experiment loses at most the runs in flight, and a rerun skips every key whose
+latest row has ``status = "ok"``. ``results.csv`` and ``results.json`` are rewritten atomically after each
+row from the ok rows of the experiment and model at hand.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _plain(value: object) -> object:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+class ResultStore:
+    """Rows of one output directory, filtered to one (experiment, model)."""
+
+    def __init__(self, out_dir: str | Path, experiment: str, model: str) -> None:
+        """Open (or create) ``out_dir`` and read the rows already there."""
+        self.dir = Path(out_dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.experiment, self.model = experiment, model
+        self.jsonl = self.dir / "results.jsonl"
+        self._latest: dict[str, dict[str, Any]] = {}
+        self._order: list[str] = []
+        if self.jsonl.exists():
+            for line in self.jsonl.read_text(encoding="utf-8").splitlines():
+                try:
+                    row = json.loads(line)
+                except json.JSONDecodeError:
+                    continue  # a line cut by a crash: that run is simply redone
+                self._remember(row)
+
+    def _remember(self, row: dict[str, Any]) -> None:
+        key = row.get("key")
+        if not isinstance(key, str):
+            return
+        if key not in self._latest:
+            self._order.append(key)
+        self._latest[key] = row
+
+    def done_keys(self) -> set[str]:
+        """Keys whose latest row is ok (a rerun skips them)."""
+        return {k for k, r in self._latest.items() if r.get("status") == "ok"}
+
+    def rows(self, *, status: str | None = "ok") -> list[dict[str, Any]]:
+        """Latest rows of this experiment and model (``status=None``: all of them)."""
+        out = []
+        for k in self._order:
+            r = self._latest[k]
+            if r.get("experiment") != self.experiment or r.get("model") != self.model:
+                continue
+            if status is None or r.get("status") == status:
+                out.append(r)
+        return out
+
+    def append(self, row: dict[str, Any]) -> None:
+        """Append one run's row to the JSONL (flushed, fsynced) and refresh the CSV / JSON tables."""
+        line = json.dumps(row, default=_plain, allow_nan=True)
+        with self.jsonl.open("a", encoding="utf-8") as fh:
+            fh.write(line + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        self._remember(json.loads(line))
+        self.write_tables()
+
+    def write_tables(self) -> None:
+        """``results.csv`` and ``results.json``: one row per completed run."""
+        rows = self.rows()
+        _atomic_write(self.dir / "results.json", json.dumps(rows, indent=1, default=_plain) + "\n")
+        write_csv(self.dir / "results.csv", [{k: v for k, v in r.items() if k != "traceback"} for r in rows])
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Write rows as CSV (union of the columns, first-seen order; ``None`` as empty), atomically."""
+    columns: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in columns:
+                columns.append(k)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with tmp.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: _cell(r.get(k)) for k in columns})
+    os.replace(tmp, path)
+
+
+def _cell(v: object) -> object:
+    if v is None:
+        return ""
+    if isinstance(v, float) and not math.isfinite(v):
+        return repr(v)
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    return v
