@@ -134,6 +134,7 @@ class GameRunner:
         # COM_OF_LOSS_T without them, ArduPilot's velocity targets time out).
         self._stream: dict[str, FloatArray] = {}
         self._advance_in_flight = False
+        self._restore: list[tuple[_Agent, str, float]] = []
         self._sel = selectors.DefaultSelector()
         for link in (defender, intruder):
             self._sel.register(link.fileno(), selectors.EVENT_READ)
@@ -347,6 +348,41 @@ class GameRunner:
                 )
             self.step()
 
+    def _speed_params(self, agent: _Agent, speed_mps: float) -> dict[str, float]:
+        """The autopilot parameters that cap an agent's speed at ``speed_mps`` (their own units)."""
+        link = agent.link
+        if link.flavour == "px4":
+            if link.is_rover:
+                return {"RO_SPEED_LIM": speed_mps}
+            return {"MPC_XY_VEL_MAX": speed_mps, "MPC_Z_VEL_MAX_UP": speed_mps, "MPC_Z_VEL_MAX_DN": speed_mps}
+        if link.is_rover:
+            return {"CRUISE_SPEED": speed_mps, "WP_SPEED": speed_mps}
+        cms = speed_mps * 100.0
+        return {"WPNAV_SPEED": cms, "WPNAV_SPEED_UP": cms, "WPNAV_SPEED_DN": cms}
+
+    def apply_speed_limits(self) -> None:
+        """Carrot mode: cap each vehicle at its player's speed, remembering the old values."""
+        pump = self.step if self.lockstep else None
+        for agent, speed in ((self.d, self.s.defender_speed_mps), (self.a, self.s.intruder_speed_mps)):
+            for name, value in self._speed_params(agent, speed).items():
+                try:
+                    old = agent.link.get_param(name, pump=pump)
+                    agent.link.set_param(name, value, pump=pump)
+                except LinkError:
+                    continue  # this autopilot does not have that parameter
+                self._restore.append((agent, name, old))
+            self._event(f"{agent.role}: speed limited to {speed:g} m/s for the game")
+
+    def restore_params(self) -> None:
+        """Put back the parameters changed for the game (best effort)."""
+        pump = self.step if self.lockstep else None
+        while self._restore:
+            agent, name, old = self._restore.pop()
+            try:
+                agent.link.set_param(name, old, pump=pump)
+            except Exception as exc:  # noqa: BLE001 - restoring must not mask the outcome
+                self._event(f"{agent.role}: could not restore {name} = {old:g}: {exc}")
+
     # ----------------------------------------------------------------- the game
     def play(self) -> dict[str, Any]:
         """The cross-feedback loop until the terminal event; returns the terminal record."""
@@ -496,6 +532,8 @@ class GameRunner:
         try:
             self.connect()
             self.bring_to_start()
+            if self.s.command_mode == "carrot" and self.s.limit_speed:
+                self.apply_speed_limits()
             terminal = self.play()
         except KeyboardInterrupt:
             result["error"] = "interrupted (Ctrl-C): both vehicles put into hold"

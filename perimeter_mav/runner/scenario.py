@@ -52,6 +52,7 @@ class Scenario:
     fence_radius_m: float | None = None  # default 4 R (+ 5 m)
     fence_altitude_m: float | None = None  # default R + 5 m
     setpoint_frame: Literal["local", "global"] = "local"
+    limit_speed: bool = True  # carrot mode: cap the vehicles' speed parameters at the players' speeds
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
@@ -107,6 +108,7 @@ _LAYOUT: dict[str, dict[str, str]] = {
         "start_tolerance_m": "start_tolerance_m",
         "start_timeout_s": "start_timeout_s",
         "setpoint_frame": "setpoint_frame",
+        "limit_speed": "limit_speed",
     },
     "site": {"center": "center", "fence_radius_m": "fence_radius_m", "fence_altitude_m": "fence_altitude_m"},
 }
@@ -165,6 +167,8 @@ def validate(s: Scenario) -> Scenario:
     for role, name in (("defender", s.defender_strategy), ("intruder", s.intruder_strategy)):
         if name not in strategy_names(role):  # type: ignore[arg-type]
             raise _err(f"{role}.strategy", name, "one of " + ", ".join(repr(n) for n in strategy_names(role)))  # type: ignore[arg-type]
+    if not isinstance(s.limit_speed, bool):
+        raise _err("control.limit_speed", s.limit_speed, "true or false")
     if len(s.center) != 3 or not all(isinstance(c, (int, float)) and math.isfinite(c) for c in s.center):
         raise _err("site.center", s.center, "[lat_deg, lon_deg, alt_m]")
     if not (-90 <= s.center[0] <= 90 and -180 <= s.center[1] <= 180):
