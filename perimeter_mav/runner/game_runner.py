@@ -380,7 +380,7 @@ class GameRunner:
             agent, name, old = self._restore.pop()
             try:
                 agent.link.set_param(name, old, pump=pump)
-            except Exception as exc:  # noqa: BLE001 - restoring must not mask the outcome
+            except Exception as exc:  # restoring must not mask the outcome
                 self._event(f"{agent.role}: could not restore {name} = {old:g}: {exc}")
 
     # ----------------------------------------------------------------- the game
