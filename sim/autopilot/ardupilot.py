@@ -123,6 +123,10 @@ class ArduPilotFlavour(Flavour):
             return None
         return param_int(param2, -1)
 
+    def failsafe_hold_mode(self) -> ModeSpec:
+        """BRAKE on Copter, HOLD on Rover."""
+        return self.mode_by_name("BRAKE" if self.kind == "quad" else "HOLD")
+
     def guided_timeout_s(self, params: ParamTable) -> float:
         """GUID_TIMEOUT (Copter); Rover stops after 3 s too."""
         return params.get("GUID_TIMEOUT") if "GUID_TIMEOUT" in params else 3.0

@@ -302,7 +302,10 @@ class Autopilot:
         }[action]
         if self.kind == "rover" and behaviour is Behaviour.LAND:
             behaviour = Behaviour.HOLD
-        spec = self.flavour.mode_for_behaviour(behaviour)
+        if behaviour is Behaviour.HOLD:
+            spec = self.flavour.failsafe_hold_mode()
+        else:
+            spec = self.flavour.mode_for_behaviour(behaviour)
         self.say(f"{why}: switching to {spec.name}", MAV_SEVERITY_CRITICAL)
         if spec is not self.mode:
             self._enter_mode(spec)

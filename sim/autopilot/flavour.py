@@ -140,6 +140,10 @@ class Flavour:
         """custom_mode from MAV_CMD_DO_SET_MODE params, or None if not a custom-mode request."""
         raise NotImplementedError
 
+    def failsafe_hold_mode(self) -> ModeSpec:
+        """The mode a HOLD failsafe action selects (e.g. Copter BRAKE, Rover HOLD, PX4 AUTO.LOITER)."""
+        return self.mode_for_behaviour(Behaviour.HOLD)
+
     # -- semantics --------------------------------------------------------------------------------------
     def guided_timeout_s(self, params: ParamTable) -> float:
         """Age after which velocity/acceleration-only targets stop being followed (inf = never)."""

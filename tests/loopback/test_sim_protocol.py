@@ -278,3 +278,98 @@ def test_rover_guided_drives_to_target(start_sim, lockstep_link):
     lp = last(msgs, "LOCAL_POSITION_NED")
     assert math.hypot(lp.x - 15, lp.y - 10) < 1.0 and lp.z == 0.0
     assert max(math.hypot(m.vx, m.vy) for m in msgs if m.get_type() == "LOCAL_POSITION_NED") < 3.1
+
+
+def test_ardupilot_gcs_failsafe_rtl(start_sim, lockstep_link):
+    sp = start_sim("--lockstep", "--param", "FS_GCS_ENABLE=1", "--param", "RTL_ALT=800")
+    link = lockstep_link(sp.port)
+    ap_takeoff(link, 4.0)  # no GCS heartbeat yet: the failsafe only watches a GCS it has heard
+    link.send(target_local(6, 0, -4))
+    msgs = []
+    for _ in range(4):  # the GCS keeps beating for 4 s, then goes silent
+        link.send(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))
+        msgs += link.advance(1.0)
+    assert not any("GCS Failsafe" in t for t in texts(msgs))
+    msgs = link.advance(6.0)
+    assert any("GCS Failsafe" in t for t in texts(msgs))
+    assert last(msgs, "HEARTBEAT").custom_mode == AP_RTL
+    msgs = link.advance(30.0)  # climbs to 8 m, returns home, lands, disarms
+    lp = last(msgs, "LOCAL_POSITION_NED")
+    assert math.hypot(lp.x, lp.y) < 0.6 and abs(lp.z) < 0.1
+    assert min(m.z for m in msgs if m.get_type() == "LOCAL_POSITION_NED") < -7.5
+    assert not last(msgs, "HEARTBEAT").base_mode & 128
+
+
+def test_request_data_stream_sets_group_rates(ardupilot):
+    link = ardupilot
+    link.send(mav.MAVLink_request_data_stream_message(1, 1, mav.MAV_DATA_STREAM_POSITION, 25, 1))
+    link.send(mav.MAVLink_request_data_stream_message(1, 1, mav.MAV_DATA_STREAM_EXTRA1, 0, 0))
+    msgs = link.advance(2.0)
+    count = {
+        k: len([m for m in msgs if m.get_type() == k])
+        for k in ("GLOBAL_POSITION_INT", "ATTITUDE", "HEARTBEAT")
+    }
+    assert 49 <= count["GLOBAL_POSITION_INT"] <= 51 and count["ATTITUDE"] == 0 and count["HEARTBEAT"] == 2
+    ack, got = link.command(mav.MAV_CMD_GET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT)
+    assert ack.result == 0
+    mi = last(got + link.recv_all(lambda m: m.get_type() == "MESSAGE_INTERVAL", 2.0), "MESSAGE_INTERVAL")
+    assert mi.interval_us == 40000
+
+
+def test_px4_rover_offboard(start_sim, lockstep_link):
+    sp = start_sim("--lockstep", "--vehicle", "rover", "--autopilot", "px4", "--param", "RO_SPEED_LIM=2.5")
+    link = lockstep_link(sp.port)
+    msgs = link.advance(1.5)
+    assert last(msgs, "HEARTBEAT").type == mav.MAV_TYPE_GROUND_ROVER
+    link.send(target_local(-10, 8, 0))
+    link.advance(0.1)
+    assert link.command(mav.MAV_CMD_DO_SET_MODE, 1, 6)[0].result == 0
+    assert link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0].result == 0
+    msgs = []
+    for _ in range(150):
+        link.send(target_local(-10, 8, 0))
+        msgs += link.advance(0.1)
+    lp = last(msgs, "LOCAL_POSITION_NED")
+    assert math.hypot(lp.x + 10, lp.y - 8) < 1.0
+    assert max(math.hypot(m.vx, m.vy) for m in msgs if m.get_type() == "LOCAL_POSITION_NED") < 2.6
+    assert last(msgs, "HEARTBEAT").custom_mode == PX4_OFFBOARD
+
+
+def test_default_port_is_derived_from_instance():
+    import socket
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO, stop_process_group
+
+    port = 14560 + 10 * 37
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            pytest.skip(f"port {port} busy")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim", "--lockstep", "--instance", "37"],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        line = proc.stdout.readline()
+        assert f"sysid=38 udp=127.0.0.1:{port} " in line
+    finally:
+        stop_process_group(proc)
+        proc.stdout.close()
+
+
+def test_telemetry_encoder_builds_frames_without_sockets():
+    from sim.autopilot._kinematic import KinematicVehicle
+    from sim.mavlink_io import TelemetryEncoder, build_stack
+
+    proto = build_stack(KinematicVehicle("quad"), autopilot="px4", home=GeoOrigin(47.0, 8.0, 500.0))
+    frames = TelemetryEncoder(proto).encode_all()
+    codec = mav.MAVLink(None)
+    kinds = [codec.parse_buffer(f)[0].get_type() for f in frames]
+    assert {"HEARTBEAT", "LOCAL_POSITION_NED", "ODOMETRY", "GLOBAL_POSITION_INT", "SYS_STATUS"} <= set(kinds)
+    assert all(f[0] == 0xFD for f in frames)
