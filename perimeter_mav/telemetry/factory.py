@@ -1,0 +1,105 @@
+"""``make_recorder``: the recorder the CLI's ``--rrd`` / ``--rerun`` options ask for.
+
+rerun-sdk is imported only when a Rerun sink is asked for, so the package works without it.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from perimeter_mav.telemetry.base import NullRecorder, Recorder
+from perimeter_mav.telemetry.viewer import (
+    RecorderError,
+    RerunProcess,
+    grpc_url,
+    require_display,
+    start_native_viewer,
+    start_web_viewer,
+)
+
+RERUN_MODES = ("spawn", "connect", "serve")
+RERUN_PIN = "rerun-sdk==0.41.0"
+
+
+def _import_rerun() -> Any:
+    try:
+        import rerun as rr
+    except ImportError as exc:
+        raise RecorderError(f"rerun-sdk is not installed (pip install {RERUN_PIN})") from exc
+    version = getattr(rr, "__version__", "?")
+    if not version.startswith("0.41."):
+        print(f"warning: rerun-sdk {version} found; this project is tested with {RERUN_PIN}", file=sys.stderr)
+    return rr
+
+
+def make_recorder(
+    *,
+    rrd_path: str | None,
+    rerun: str | None,
+    rerun_url: str | None,
+    app_id: str = "perimeter-mav",
+    wait_on_close: bool = True,
+    nu: float = 1.0,
+    defender_speed_mps: float = 1.0,
+) -> Recorder:
+    """A recorder for the given sinks; a :class:`NullRecorder` when neither is asked for.
+
+    - ``rrd_path``: write the recording to this .rrd file, incrementally (flushed on ``close()``).
+    - ``rerun``: ``None``; ``"spawn"`` (the native viewer, its server on 127.0.0.1: needs a display, else
+      :class:`RecorderError` at once); ``"connect"`` (stream to a running viewer at ``rerun_url``, default
+      ``rerun+http://127.0.0.1:9876/proxy``); ``"serve"`` (the web viewer and its gRPC proxy on 127.0.0.1,
+      free ports; the URL is printed; with ``wait_on_close`` the recorder's ``close()`` keeps serving until
+      Ctrl-C, then stops the viewer's process group).
+    - Both a file and a live sink at once when both are given.
+    - ``nu`` and ``defender_speed_mps``: for the target times and payoff (the runner may also pass them to
+      ``scene()``).
+    """
+    if rerun is not None and rerun not in RERUN_MODES:
+        raise RecorderError(f"--rerun {rerun!r}: expected one of {', '.join(RERUN_MODES)}")
+    if rerun_url is not None and rerun != "connect":
+        raise RecorderError("--rerun-url is only used with --rerun connect")
+    if rrd_path is None and rerun is None:
+        return NullRecorder()
+    if rerun == "spawn":
+        require_display("--rerun spawn")  # before anything starts: never a hang
+    rr = _import_rerun()
+    from perimeter_mav.telemetry.rerun_recorder import RerunRecorder, default_blueprint
+
+    stream = rr.RecordingStream(app_id, recording_id=None)
+    sinks: list[Any] = []
+    server: RerunProcess | None = None
+    try:
+        if rrd_path is not None:
+            try:
+                with open(rrd_path, "wb"):
+                    pass
+            except OSError as exc:
+                raise RecorderError(f"--rrd {rrd_path}: cannot write ({exc.strerror})") from exc
+            sinks.append(rr.FileSink(rrd_path))
+        if rerun == "spawn":
+            server = start_native_viewer()
+            sinks.append(rr.GrpcSink(grpc_url(server.grpc_port)))
+            server_to_stop = None  # the user's window outlives the recording
+        elif rerun == "connect":
+            sinks.append(rr.GrpcSink(rerun_url) if rerun_url else rr.GrpcSink())
+            server_to_stop = None
+        elif rerun == "serve":
+            server = start_web_viewer()
+            sinks.append(rr.GrpcSink(grpc_url(server.grpc_port)))
+            print(f"rerun web viewer: {server.url}", flush=True)
+            server_to_stop = server
+        else:
+            server_to_stop = None
+        stream.set_sinks(*sinks, default_blueprint=default_blueprint())
+    except BaseException:
+        if server is not None and rerun == "serve":
+            server.stop()
+        raise
+    return RerunRecorder(
+        stream,
+        server=server_to_stop,
+        wait_on_close=wait_on_close,
+        nu=nu,
+        defender_speed_mps=defender_speed_mps,
+    )
