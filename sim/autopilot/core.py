@@ -112,6 +112,7 @@ class Autopilot:
         self._gcs_last_s: float | None = None
         self._ref: MotionRef = _GROUND_IDLE
         self.last_ref: MotionRef = _GROUND_IDLE
+        self._state: VehicleState | None = None
         self.push_model_params()
         self.model.command(self._ref)
 
@@ -123,8 +124,10 @@ class Autopilot:
 
     @property
     def state(self) -> VehicleState:
-        """The model's current state."""
-        return self.model.state
+        """The model's current state (read once per tick and after arming changes)."""
+        if self._state is None:
+            self._state = self.model.state
+        return self._state
 
     @property
     def ready(self) -> bool:
@@ -208,6 +211,7 @@ class Autopilot:
                 return Outcome(fl.arm_denied_result, fl.text_prearm(reason), MAV_SEVERITY_CRITICAL)
         self.armed = True
         self.model.set_armed(True)
+        self._state = None
         self._landed_since_s = self.t_s
         self._flown_since_arm = False
         self.failsafe = None
@@ -237,6 +241,7 @@ class Autopilot:
     def _do_disarm(self, text: str) -> None:
         self.armed = False
         self.model.set_armed(False)
+        self._state = None
         self._takeoff_z = None
         self._rtl_phase = ""
         if self.kind == "quad":
@@ -492,7 +497,7 @@ class Autopilot:
     # -- the tick ---------------------------------------------------------------------------------------
     def step(self) -> None:
         """Run the autopilot logic at the current time, then advance the model by one tick."""
-        st = self.model.state
+        st = self.state
         if self.armed:
             self._land_detector(st)
         if self.armed:
@@ -505,7 +510,9 @@ class Autopilot:
                 self.say(f"Target refused by vehicle: {exc}"[:50], MAV_SEVERITY_WARNING)
                 self._ref = self.last_ref
             self.last_ref = self._ref
+        self._state = None
         self.model.step(self.tick_s)
+        self._state = None
         self.tick_index += 1
 
     def _land_detector(self, st: VehicleState) -> None:

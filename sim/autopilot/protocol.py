@@ -703,7 +703,11 @@ class VehicleProtocol:
         amps = float(
             st.extra.get("battery_a", (18.0 if self.ap.kind == "quad" else 3.0) if st.armed else 0.5)
         )
-        remaining = int(st.extra.get("battery_remaining_pct", 95))
+        cells = 4 if self.ap.kind == "quad" else 3
+        per_cell = volts / cells  # LiPo: 4.2 V full, 3.5 V empty under load (linear estimate)
+        remaining = int(
+            st.extra.get("battery_remaining_pct", min(100.0, max(0.0, (per_cell - 3.5) / 0.7 * 100)))
+        )
         return volts, amps, remaining
 
     def extended_sys_state(self) -> mav.MAVLink_message:
