@@ -259,11 +259,23 @@ def _event_level(text: str) -> str:
     return rr.TextLogLevel.INFO
 
 
-def default_blueprint() -> rrb.Blueprint:
-    """The layout a recording opens on: 3D scene left; time series and the event log right."""
+def default_blueprint(R_m: float | None = None) -> rrb.Blueprint:
+    """The layout a recording opens on: 3D scene left; time series and the event log right.
+
+    With ``R_m`` the 3D view's eye looks at the hemisphere from the south-east, above the base circle.
+    """
+    eye = None
+    if R_m is not None:
+        eye = rrb.EyeControls3D(
+            position=(2.4 * R_m, -2.9 * R_m, 1.9 * R_m),
+            look_target=(0.0, 0.0, 0.25 * R_m),
+            eye_up=(0.0, 0.0, 1.0),
+        )
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name="game frame G (ENU, z up, m)", origin=WORLD),
+            rrb.Spatial3DView(
+                name="game frame G (ENU, z up, m)", origin=WORLD, eye_controls=eye, line_grid=False
+            ),
             rrb.Vertical(
                 rrb.TimeSeriesView(name="payoff and target times (s)", contents=[P_PAYOFF, P_TIMES]),
                 rrb.TimeSeriesView(name="speeds (m/s)", contents=[P_SPEED]),
@@ -277,9 +289,19 @@ def default_blueprint() -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(timeline=TIMELINE_TIME),
-        collapse_panels=True,
+        rrb.TimePanel(timeline=TIMELINE_TIME, state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
     )
+
+
+def ground_grid_m(half_m: float, spacing_m: float) -> list[FloatArray]:
+    """Lines of a square grid on the ground plane z = 0, ``[-half, half]`` in x and y."""
+    n = math.floor(half_m / spacing_m)
+    ticks = spacing_m * np.arange(-n, n + 1)
+    lines = [np.array([[x, -half_m, 0.0], [x, half_m, 0.0]]) for x in ticks]
+    lines += [np.array([[-half_m, y, 0.0], [half_m, y, 0.0]]) for y in ticks]
+    return lines
 
 
 class RerunRecorder:
@@ -445,14 +467,10 @@ class RerunRecorder:
             SCENE_BASE_CIRCLE, rr.LineStrips3D([geo.circle_m(R)], colors=[B_COLOR], radii=[0.03]), static=True
         )
         half = max(fence_radius_m, 2.0 * R)
+        spacing = max(0.5, float(np.round(R / 4.0 * 2.0) / 2.0))
         rec.log(
             SCENE_GROUND,
-            rr.Boxes3D(
-                half_sizes=[[half, half, 0.005]],
-                centers=[[0.0, 0.0, -0.01]],
-                colors=[(90, 110, 90, 90)],
-                fill_mode="solid",
-            ),
+            rr.LineStrips3D(ground_grid_m(half, spacing), colors=[(120, 140, 120, 110)], radii=[0.005]),
             static=True,
         )
         axis = 0.5 * R
@@ -473,6 +491,8 @@ class RerunRecorder:
             ),
             static=True,
         )
+        # the same layout, now with the eye placed for this R (the default set with the sinks had none)
+        rec.send_blueprint(default_blueprint(R), make_active=True, make_default=True)
         self._t0_s = self._last_event_s if self._last_event_s is not None else 0.0
         for t_s, text in self._pending_events:
             self._log_event(t_s, text)
