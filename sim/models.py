@@ -9,6 +9,7 @@ physics steps), so the Python overhead is paid once per ``step()`` and not per p
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
@@ -97,6 +98,10 @@ from sim.dynamics.rover import (
     rover_step,
 )
 from sim.vehicle import MotionRef, VehicleState
+
+if TYPE_CHECKING:
+    from sim.jsbsim.backend import JSBSimQuadModel
+    from sim.wind import WindConfig
 
 __all__ = ["AirframeError", "QuadModel", "RoverModel", "make_vehicle"]
 
@@ -594,7 +599,9 @@ def make_vehicle(
     physics_hz: float = 1000.0,
     params: dict[str, float] | None = None,
     seed: int | None = None,
-) -> QuadModel | RoverModel:
+    fdm: str = "native",
+    wind: WindConfig | None = None,
+) -> QuadModel | RoverModel | JSBSimQuadModel:
     """Build a simulated vehicle implementing :class:`sim.vehicle.VehicleModel`.
 
     ``kind``: ``"quad"`` or ``"rover"``. ``airframe``: a stem in ``sim/airframes`` or a ``.toml`` path
@@ -602,7 +609,15 @@ def make_vehicle(
     ``params``: settable limit names (``max_speed_xy_mps``, ...) and/or airframe keys
     (``drag_xy_ns_per_m``, ``control_hz``, ...) by bare name, units as in the names. ``seed``: reserved
     (the models are deterministic). Raises KeyError for unknown names, AirframeError for bad values.
+    ``fdm``: flight-dynamics backend of the quad, ``"native"`` (numba, this module) or ``"jsbsim"``
+    (:class:`sim.jsbsim.JSBSimQuadModel`, same controller and interface). ``wind``: a
+    :class:`sim.wind.WindConfig` (steady + gust + Dryden turbulence, seeded); the rover ignores wind.
+    See docs/jsbsim-and-wind.md.
     """
+    if fdm not in ("native", "jsbsim"):
+        raise ValueError(f"make_vehicle(fdm={fdm!r}): accepted backends: 'native', 'jsbsim'")
+    if fdm == "jsbsim" and kind != "quad":
+        raise ValueError(f"make_vehicle(kind={kind!r}, fdm='jsbsim'): the JSBSim backend is quad only")
     params = dict(params or {})
     if kind == "quad":
         limit_names: tuple[str, ...] = QUAD_PARAMS
@@ -618,6 +633,14 @@ def make_vehicle(
         )
     if kind == "quad":
         af_q = load_quad_airframe(airframe or "quad_paper", overrides=params)
+        if fdm == "jsbsim":
+            from sim.jsbsim.backend import JSBSimQuadModel
+
+            return JSBSimQuadModel(af_q, physics_hz=physics_hz, seed=seed, wind=wind)
+        if wind is not None:
+            from sim.wind import WindQuadModel
+
+            return WindQuadModel(af_q, physics_hz=physics_hz, seed=seed, wind=wind)
         return QuadModel(af_q, physics_hz=physics_hz, seed=seed)
     af_r = load_rover_airframe(airframe or "rover_default", overrides=params)
     return RoverModel(af_r, physics_hz=physics_hz, seed=seed)

@@ -3,7 +3,8 @@
 Numba kernels on flat float64 arrays; the readable edges are :class:`~sim.dynamics.airframe.QuadAirframe`
 and :func:`quad_param_vector`. Model (docs/sim-physics.md):
 
-- translation: ``m dv/dt = R (0, 0, -sum T_i) + m g e3 - R C_lin R^T v`` (linear body drag ``C_lin``),
+- translation: ``m dv/dt = R (0, 0, -sum T_i) + m g e3 - R C_lin R^T (v - w)`` (linear body drag
+  ``C_lin`` on the air-relative velocity; wind ``w`` = ``p[P_WIND:P_WIND+3]``, NED, 0 unless set),
 - rotation: ``J dw/dt = M - w x J w - c_rot w``; ``dq/dt = q (x) (0, w) / 2`` (scalar-first quaternion
   rotating body FRD into NED, renormalised after every step),
 - rotors: ``T_i = k_f w_i^2``, reaction torque ``+-k_m w_i^2``, first-order speed lag
@@ -54,7 +55,8 @@ P_BATT_EMPTY = 31
 P_BATT_CAP_C = 32  # capacity in coulomb
 P_BATT_R = 33
 P_ETA = 34
-N_P = 35
+P_WIND = 35  # wind_ned_mps (3): air velocity over the ground, enters the body drag only (0 = calm)
+N_P = 38
 
 # rotor axis positions in units of the arm offset d (body FRD x, y), and spin sign (+1 CCW seen from above)
 _ROTOR_X = (1.0, -1.0, 1.0, -1.0)
@@ -155,13 +157,16 @@ def quad_deriv(x: np.ndarray, w_cmd: np.ndarray, p: np.ndarray, dx: np.ndarray) 
     my = d * kf * (s0 - s1 + s2 - s3)
     mz = km * (s0 + s1 - s2 - s3)
 
-    # linear body drag
+    # linear body drag on the air-relative velocity (v - wind)
     vn = x[3]
     ve = x[4]
     vd = x[5]
-    vbx = r00 * vn + r10 * ve + r20 * vd
-    vby = r01 * vn + r11 * ve + r21 * vd
-    vbz = r02 * vn + r12 * ve + r22 * vd
+    an = vn - p[P_WIND]
+    ae = ve - p[P_WIND + 1]
+    ad = vd - p[P_WIND + 2]
+    vbx = r00 * an + r10 * ae + r20 * ad
+    vby = r01 * an + r11 * ae + r21 * ad
+    vbz = r02 * an + r12 * ae + r22 * ad
     fbx = -p[P_DRAG_XY] * vbx
     fby = -p[P_DRAG_XY] * vby
     fbz = -p[P_DRAG_Z] * vbz - thrust
