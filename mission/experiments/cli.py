@@ -151,7 +151,7 @@ def write_outputs(which: str, model: str, store: ResultStore, elapsed_s: float, 
         table = scale.summary(rows)
         plots = scale.plot(rows, table, out, model) if rows else []
         cols = ["R_m", "runs", "intruder_wins", "l_d_over_R_mean", "l_d_over_R_std", "l_d_over_R_min",
-                "l_d_over_R_max", "first_order_l_d_over_R", "t_final_s_mean", "wall_s_mean"]  # fmt: skip
+                "l_d_over_R_max", "first_order_l_d_over_R", "dyn_minus_fo_mean", "dyn_minus_fo_std", "t_final_s_mean", "wall_s_mean"]  # fmt: skip
         title = "Parametric analysis over scale (paper Figs. 7, 8)"
     else:
         table = compare.summary(rows)

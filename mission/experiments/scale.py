@@ -64,9 +64,16 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for R in sorted(by_R):
         group = by_R[R]
         vals = [float(r["l_d_over_R"]) for r in group if finite(r.get("l_d_over_R"))]
+        diffs = [
+            float(r["l_d_over_R"]) - float(r["fo_l_d_over_R"])
+            for r in group
+            if finite(r.get("l_d_over_R")) and finite(r.get("fo_l_d_over_R"))
+        ]
         out.append(
             {
                 "R_m": R,
+                "dyn_minus_fo_mean": statistics.fmean(diffs) if diffs else None,
+                "dyn_minus_fo_std": statistics.stdev(diffs) if len(diffs) > 1 else (0.0 if diffs else None),
                 "runs": len(group),
                 "intruder_wins": sum(r.get("winner") == "intruder" for r in group),
                 "l_d_over_R_mean": statistics.fmean(vals) if vals else None,

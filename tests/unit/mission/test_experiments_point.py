@@ -1,0 +1,164 @@
+"""The experiments on the first-order model: reduced sweeps, outputs, resume, and the parser."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from mission.experiments import build_experiment_parser, compare, experiment_main
+from mission.experiments.runs import RunSpec, scenario_for, theory_l_d_over_R
+from mission.experiments.simrun import Variation, VariationModel, apply_variation, draw_variation
+
+# The point model *is* the first-order game; its breach ends exactly at tau_A(z0) on the fixed optimal
+# breaching point, so l_d / R equals v_D p(z0) / R up to floating-point accumulation over the steps.
+EXACT = 1e-9
+
+
+def _csv(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_scale_point_reduced_sweep(tmp_path: Path) -> None:
+    out = tmp_path / "scale"
+    rc = experiment_main(
+        "scale", model="point", trials=None, radii=[3.0, 10.0, 40.0], workers=1, out_dir=str(out), rrd=False
+    )
+    assert rc == 0
+    for name in ("results.csv", "results.json", "results.jsonl", "summary.csv", "summary.json", "report.md",
+                 "ld_over_R_vs_R.png", "xyz_vs_t.png"):  # fmt: skip
+        assert (out / name).exists(), name
+    rows = _csv(out / "results.csv")
+    assert len(rows) == 3
+    for col in ("key", "R_m", "trial", "seed", "scn_psi0_rad", "scn_phi0_rad", "scn_r0_m", "scn_nu",
+                "scn_dl_m", "winner", "terminal_event", "t_final_s", "l_d_over_R", "theory_l_d_over_R", "wall_s"):  # fmt: skip
+        assert col in rows[0], col
+    ref = None
+    for r in rows:
+        assert r["winner"] == "intruder" and r["terminal_event"] == "breach"
+        assert float(r["scn_r0_m"]) == pytest.approx(2 * float(r["R_m"]))
+        assert float(r["l_d_over_R"]) == pytest.approx(float(r["theory_l_d_over_R"]), abs=EXACT)
+        ref = ref or float(r["theory_l_d_over_R"])
+        assert float(r["theory_l_d_over_R"]) == pytest.approx(ref, abs=1e-12)  # scale invariant
+    summary = json.loads((out / "summary.json").read_text())
+    assert [s["R_m"] for s in summary] == [3.0, 10.0, 40.0]
+    assert all(s["l_d_over_R_std"] == 0.0 for s in summary)
+    # resume: a rerun runs nothing and appends nothing
+    before = (out / "results.jsonl").read_text()
+    assert (
+        experiment_main(
+            "scale",
+            model="point",
+            trials=None,
+            radii=[3.0, 10.0, 40.0],
+            workers=1,
+            out_dir=str(out),
+            rrd=True,
+        )
+        == 0
+    )
+    assert (out / "results.jsonl").read_text() == before
+    # a partial file (a run cut by a crash) is ignored and that run redone
+    lines = before.splitlines()
+    (out / "results.jsonl").write_text("\n".join(lines[:2]) + "\n" + lines[2][:40], encoding="utf-8")
+    assert (
+        experiment_main(
+            "scale",
+            model="point",
+            trials=None,
+            radii=[3.0, 10.0, 40.0],
+            workers=1,
+            out_dir=str(out),
+            rrd=False,
+        )
+        == 0
+    )
+    assert len(_csv(out / "results.csv")) == 3
+
+
+def test_compare_point_both_readings(tmp_path: Path) -> None:
+    out = tmp_path / "compare"
+    assert (
+        experiment_main(
+            "compare", model="point", trials=None, radii=None, workers=1, out_dir=str(out), rrd=False
+        )
+        == 0
+    )
+    rows = json.loads((out / "results.json").read_text())
+    assert len(rows) == len(compare.CONFIGS) * 2 * 2
+    assert all(r["winner"] == "defender" for r in rows)  # the defender reaches the base first, every time
+    by = {(r["config"], r["strategy"], r["reading"]): r for r in rows}
+    for cid in compare.CONFIGS:
+        for strat in compare.STRATEGIES:
+            a, b = by[(cid, strat, "defender_base")], by[(cid, strat, "capture")]
+            # (in first order the capture happens in the very step the defender lands: either event may end it)
+            assert a["terminal_event"] in ("defender_base", "capture") and b["terminal_event"] == "capture"
+            # first order: the defender reaches the base at the intruder's azimuth, the two readings coincide
+            assert a["l_s_over_R"] == pytest.approx(b["l_s_over_R"], abs=1e-3)
+        # first-order theory already has the baseline ahead when nu = 1 is assumed but v_A / v_D = 0.6
+        assert by[(cid, "baseline", "capture")]["l_s_over_R"] > by[(cid, "optimal", "capture")]["l_s_over_R"]
+    assert (out / "ls_over_R_bars.png").exists() and (out / "report.md").exists()
+    summary = _csv(out / "summary.csv")
+    assert len(summary) == 14 and all(s["first_order_baseline_better"] == "True" for s in summary)
+
+
+def test_optimal_with_true_ratio_beats_baseline() -> None:
+    """Control: with nu = v_A / v_D = 0.6 (the true ratio) the optimal defender is not beaten in first order."""
+    from dataclasses import replace
+
+    from mission.experiments.runs import play_point
+
+    for cid, (psi, phi, rr) in compare.CONFIGS.items():
+        res = {}
+        for strat in compare.STRATEGIES:
+            spec = RunSpec(
+                "compare", "point", 10.0, psi, phi, rr * 10.0, config=cid, strategy=strat, reading="capture"
+            )
+            s = replace(scenario_for(spec), nu=0.6)
+            res[strat] = play_point(s, record=False)[0]["l_s_over_R"]
+        assert res["optimal"] >= res["baseline"] - 1e-3, cid
+
+
+def test_variation_is_seeded_and_off_by_default() -> None:
+    assert draw_variation(7, VariationModel()) == draw_variation(7, VariationModel())
+    assert draw_variation(7, VariationModel()) != draw_variation(8, VariationModel())
+    assert not draw_variation(7, None).active
+    s = scenario_for(RunSpec("scale", "sim", 10.0, 0.9, 0.3 * math.pi, 20.0))
+    assert apply_variation(s, Variation(3)) is s
+    v = draw_variation(3, VariationModel())
+    sv = apply_variation(s, v)
+    assert abs(sv.defender_speed_mps / s.defender_speed_mps - 1) <= 0.03 + 1e-12
+    assert abs(sv.r0_m - s.r0_m) < 0.3 and theory_l_d_over_R(sv) == pytest.approx(
+        theory_l_d_over_R(s), abs=0.05
+    )
+
+
+def test_parser_flags() -> None:
+    p = argparse.ArgumentParser(prog="perimeter-mav")
+    sub = p.add_subparsers(dest="command", required=True)
+    build_experiment_parser(sub)
+    a = p.parse_args(["experiment", "scale", "--model", "sim", "--trials", "2", "--radii", "3,10", "--workers", "2",
+                      "--out", "X", "--rrd"])  # fmt: skip
+    assert (a.which, a.model, a.trials, a.radii, a.workers, a.out, a.rrd) == (
+        "scale",
+        "sim",
+        2,
+        [3.0, 10.0],
+        2,
+        "X",
+        True,
+    )
+    assert callable(a.func)
+    b = p.parse_args(["experiment", "compare"])
+    assert (b.model, b.trials, b.radii, b.rrd) == ("point", None, None, False)
+    assert (
+        experiment_main(
+            "nope", model="point", trials=None, radii=None, workers=1, out_dir="/tmp/x", rrd=False
+        )
+        == 2
+    )
