@@ -463,30 +463,64 @@ class JSBSimQuadModel:
         if n == 0:
             return
         x = self._x
-        w = x[X_ROTOR : X_ROTOR + 4]
-        w_cmd = self._w_cmd
-        decay = self._motor_decay
-        fdm = self._fdm
+        p = self._p
+        fdm_run = self._fdm.run
         dt = self.physics_dt_s
+        decay = self._motor_decay
+        kf = self._kf_lbf
+        km = self._km_lbft
+        r0, r1, r2, r3 = (nd.set_double_value for nd in self._rotor_nodes)
+        set_yaw = self._yaw_node.set_double_value
+        get_wow = self._wow_node.get_double_value
         vel_nodes = self._vel_nodes
+        ctrl_every = self.ctrl_every
+        wind = self._field is not None
+        w0, w1, w2, w3 = (float(v) for v in x[X_ROTOR : X_ROTOR + 4])
+        touched = self._touched
+        wow = self._on_ground
+        v0 = [0.0, 0.0, 0.0]
         for i in range(n):
-            if self._counter % self.ctrl_every == 0:
+            if self._counter % ctrl_every == 0:
+                x[X_ROTOR : X_ROTOR + 4] = (w0, w1, w2, w3)
                 if i > 0:
                     self._read_state()
+                self._on_ground = wow
+                self._touched = touched
                 self._control_tick()
-            self._update_wind()
+                touched = self._touched
+                c0, c1, c2, c3 = (float(v) for v in self._w_cmd)
+            elif i == 0:
+                c0, c1, c2, c3 = (float(v) for v in self._w_cmd)
+            if wind:
+                self._update_wind()
             self._counter += 1
-            # motors: exact first-order lag over the step with w_cmd held, then the rotor forces
-            w[:] = w_cmd + (w - w_cmd) * decay
-            self._write_rotors()
+            # motors: exact first-order lag over the step with w_cmd held, then the rotor forces (lbf)
+            w0 = c0 + (w0 - c0) * decay
+            w1 = c1 + (w1 - c1) * decay
+            w2 = c2 + (w2 - c2) * decay
+            w3 = c3 + (w3 - c3) * decay
+            s0 = w0 * w0
+            s1 = w1 * w1
+            s2 = w2 * w2
+            s3 = w3 * w3
+            r0(kf * s0)
+            r1(kf * s1)
+            r2(kf * s2)
+            r3(kf * s3)
+            set_yaw(km * (s0 + s1 - s2 - s3))
             if i == n - 1:
                 v0 = [nd.get_double_value() for nd in vel_nodes]
-            if not fdm.run():
+            if not fdm_run():
                 raise JSBSimError(f"JSBSim run() failed at t = {self.t_s:.3f} s")
-            wow = self._wow_node.get_double_value() > 0.5
-            self._on_ground = wow
-            self._touched = self._touched or wow
-            self._batt_v = battery_update(x, self._p, dt)
+            wow = get_wow() > 0.5
+            touched = touched or wow
+            x[X_ROTOR] = w0
+            x[X_ROTOR + 1] = w1
+            x[X_ROTOR + 2] = w2
+            x[X_ROTOR + 3] = w3
+            self._batt_v = battery_update(x, p, dt)
+        self._on_ground = wow
+        self._touched = touched
         self._read_state()
         for k in range(3):
             self._acc[k] = (vel_nodes[k].get_double_value() - v0[k]) * M_PER_FT / dt
