@@ -31,6 +31,10 @@ from perimeter_mav.game import _kernels
 from perimeter_mav.game.breaching import validate_config
 
 DEFAULT_MARGIN_S = 0.05
+# The far-side maximum is only looked for within this band of the dispersal surface. Off the surface the
+# payoff gap between the two maxima grows like |psi| (times R / v); for any R above ~0.2 m a 0.05 s margin is
+# exceeded well inside 0.25 rad, so the search (~10 us) is skipped where it cannot change the answer.
+TIE_BAND_RAD = 0.25
 
 
 @dataclass(slots=True)
@@ -81,7 +85,7 @@ class DefenderHedge:
         if flag == _kernels.FLAG_DISPERSAL:
             self.hedged_ticks += 1
             return 0.0
-        if flag == _kernels.FLAG_STRAIGHT_IN:
+        if flag == _kernels.FLAG_STRAIGHT_IN or abs(psi) > TIE_BAND_RAD:
             return float(theta)
         other, found = _kernels.solve_far_side(psi, phi, r, R, nu)
         if found:

@@ -12,6 +12,7 @@ socket with ``selectors`` and a deadline.
 
 from __future__ import annotations
 
+import collections
 import math
 import selectors
 import time
@@ -156,6 +157,7 @@ class VehicleLink:
         self.on_message: Callable[[object], None] | None = None
         self._t0 = clock()
         self._local_seq = 0
+        self._pending: collections.deque[bytes] = collections.deque()
         self._sel = selectors.DefaultSelector()
         self._sel.register(self.transport.fileno(), selectors.EVENT_READ)
 
@@ -182,10 +184,18 @@ class VehicleLink:
         self.counters.tx_messages += 1
         return self.clock()
 
-    def pump(self) -> int:
-        """Read and decode everything that is ready; returns the number of messages handled."""
+    def pump(self, *, until_position: bool = False) -> int:
+        """Read and decode everything that is ready; returns the number of messages handled.
+
+        With ``until_position`` it stops right after a datagram that carried a LOCAL_POSITION_NED and keeps
+        the rest for the next call, so that a decision waiting for that state is not delayed by decoding
+        the telemetry queued behind it.
+        """
         n = 0
-        for chunk in self.transport.recv_all():
+        self._pending.extend(self.transport.recv_all())
+        while self._pending:
+            chunk = self._pending.popleft()
+            seq_before = self._local_seq
             try:
                 msgs = self.mav.parse_buffer(chunk) or []
             except Exception:  # a malformed frame: counted and dropped, the parser is reset
@@ -199,11 +209,18 @@ class VehicleLink:
                     continue
                 n += 1
                 self._handle(msg)
+            if until_position and self._local_seq != seq_before:
+                break
         return n
+
+    @property
+    def has_pending(self) -> bool:
+        """Received datagrams not decoded yet (left by ``pump(until_position=True)``)."""
+        return bool(self._pending)
 
     def wait(self, timeout_s: float) -> None:
         """Block until data is ready or the timeout passes, then pump."""
-        if timeout_s > 0:
+        if timeout_s > 0 and not self._pending:
             self._sel.select(timeout_s)
         self.pump()
 

@@ -32,7 +32,7 @@ from perimeter_mav.link.frames import GameFrameMap
 from perimeter_mav.link.vehicle_link import LinkError, LinkLostError, VehicleLink
 from perimeter_mav.mavwire import mavlink2 as M
 from perimeter_mav.runner.scenario import Scenario
-from perimeter_mav.strategy import GameParams, Observation, make_strategy
+from perimeter_mav.strategy import Command, GameParams, Observation, make_strategy
 from perimeter_mav.telemetry.base import NullRecorder, Recorder
 
 FloatArray = NDArray[np.float64]
@@ -140,12 +140,12 @@ class GameRunner:
             self._sel.register(link.fileno(), selectors.EVENT_READ)
 
     # ----------------------------------------------------------------- time
-    def _wait_any(self, timeout_s: float) -> None:
-        """Wait until either link has data (or the timeout), then decode everything on both."""
-        if timeout_s > 0:
+    def _wait_any(self, timeout_s: float, *, until_position: bool = False) -> None:
+        """Wait until either link has data (or the timeout), then decode what is there on both."""
+        if timeout_s > 0 and not (self.d.link.has_pending or self.a.link.has_pending):
             self._sel.select(timeout_s)
-        self.d.link.pump()
-        self.a.link.pump()
+        self.d.link.pump(until_position=until_position)
+        self.a.link.pump(until_position=until_position)
 
     def _collect_acks(self) -> None:
         """Wait for the ACKs of the advance in flight (lockstep)."""
@@ -191,7 +191,7 @@ class GameRunner:
                         break  # the period's telemetry is all in (stream not aligned): use the latest
                     if time.monotonic() > deadline:
                         raise LinkLostError("no positions after the lockstep advance within 5 s")
-                    self._wait_any(0.05)
+                    self._wait_any(0.05, until_position=True)
             else:
                 self._collect_acks()
         else:
@@ -258,9 +258,17 @@ class GameRunner:
         for agent in (self.d, self.a):
             link = agent.link
             pump = self.step if self.lockstep else None
+            # What the game needs, at the rates it needs; the rest of the default streams slowed to 2 Hz
+            # on this link (less to decode between a state's arrival and the decision).
             for msg_id, hz in (
                 (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, rate),
                 (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 10.0),
+                (M.MAVLINK_MSG_ID_ATTITUDE, 2.0),
+                (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 2.0),
+                (M.MAVLINK_MSG_ID_ODOMETRY, 2.0),
+                (M.MAVLINK_MSG_ID_GPS_RAW_INT, 2.0),
+                (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, 2.0),
+                (M.MAVLINK_MSG_ID_VFR_HUD, 2.0),
             ):
                 link.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, int(1e6 / hz)), pump=pump)
             for msg_id in (M.MAVLINK_MSG_ID_HOME_POSITION, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN):
@@ -434,29 +442,7 @@ class GameRunner:
                 rec["defender_base"] = base_record
                 return rec
             # --- decide and command
-            obs = Observation(t, pd, pa_ground)
-            dcmd = self.defender_strategy.decide(obs)
-            acmd = self.intruder_strategy.decide(obs)
-            d_pos = dcmd.pos_g_m
-            a_pos = acmd.pos_g_m.copy()
-            if self.a.is_air:
-                a_pos[2] = s.intruder_altitude_m
-            if s.command_mode == "velocity":
-                # Velocity setpoints at the players' speeds toward their segment ends, plus a proportional
-                # pull back onto the hemisphere (defender) or the ground / flight level (intruder): the
-                # speed is the scenario's, whatever the vehicle's position-controller gains.
-                d_vel = dcmd.vel_g_mps + RADIAL_GAIN_PER_S * (R - float(np.linalg.norm(pd))) * pd / max(
-                    float(np.linalg.norm(pd)), 1e-9
-                )
-                a_vel = acmd.vel_g_mps.copy()
-                a_vel[2] = RADIAL_GAIN_PER_S * (a_pos[2] - float(pa[2])) if self.a.is_air else 0.0
-                self._check_fence("defender", d_pos)
-                self._check_fence("intruder", a_pos)
-                self.send_velocity(self.d, d_vel)
-                t_sent = self.send_velocity(self.a, a_vel)
-            else:
-                self.send_setpoint(self.d, d_pos)
-                t_sent = self.send_setpoint(self.a, a_pos)
+            t_sent, dcmd, acmd, d_pos, a_pos = self.decide_and_send(t, pd, pa)
             newer = max(dl.rx_mono_s, al.rx_mono_s)
             self.stats.ticks += 1
             self.stats.latency_us.append((t_sent - newer) * 1e6)
@@ -487,6 +473,38 @@ class GameRunner:
             )
             prev = (t, pd, pa_ground)
             self.stats.t_game_s = t
+
+    def decide_and_send(
+        self, t: float, pd: FloatArray, pa: FloatArray
+    ) -> tuple[float, Command, Command, FloatArray, FloatArray]:
+        """One decision of both players on the paired states, and the setpoints sent (returns send time)."""
+        s = self.s
+        R = s.R_m
+        pa_ground = np.array([pa[0], pa[1], 0.0])
+        obs = Observation(t, pd, pa_ground)
+        dcmd = self.defender_strategy.decide(obs)
+        acmd = self.intruder_strategy.decide(obs)
+        d_pos = dcmd.pos_g_m
+        a_pos = acmd.pos_g_m.copy()
+        if self.a.is_air:
+            a_pos[2] = s.intruder_altitude_m
+        if s.command_mode == "velocity":
+            # Velocity setpoints at the players' speeds toward their segment ends, plus a proportional
+            # pull back onto the hemisphere (defender) or the ground / flight level (intruder): the
+            # speed is the scenario's, whatever the vehicle's position-controller gains.
+            d_vel = dcmd.vel_g_mps + RADIAL_GAIN_PER_S * (R - float(np.linalg.norm(pd))) * pd / max(
+                float(np.linalg.norm(pd)), 1e-9
+            )
+            a_vel = acmd.vel_g_mps.copy()
+            a_vel[2] = RADIAL_GAIN_PER_S * (a_pos[2] - float(pa[2])) if self.a.is_air else 0.0
+            self._check_fence("defender", d_pos)
+            self._check_fence("intruder", a_pos)
+            self.send_velocity(self.d, d_vel)
+            t_sent = self.send_velocity(self.a, a_vel)
+        else:
+            self.send_setpoint(self.d, d_pos)
+            t_sent = self.send_setpoint(self.a, a_pos)
+        return t_sent, dcmd, acmd, d_pos, a_pos
 
     def _terminal_record(
         self,
