@@ -180,10 +180,11 @@ def _seconds(text: str, item: str) -> float:
     return v
 
 
-def parse_wind(spec: str | None) -> WindConfig | None:
+def parse_wind(spec: str | None, *, default_seed: int = 0) -> WindConfig | None:
     """Parse the ``--wind`` string form into a :class:`WindConfig` (``None`` / ``""`` / ``"none"``: no wind).
 
-    Form: ``steady=3,0,0;gust=2@10s/3s;turb=light;seed=7`` (see :data:`_ACCEPTED` / the docs). Raises
+    Form: ``steady=3,0,0;gust=2@10s/3s;turb=light;seed=7`` (see :data:`_ACCEPTED` / the docs).
+    ``default_seed`` is the turbulence seed when the spec has no ``seed=`` item (pass ``--seed``). Raises
     :class:`WindError` naming the item that is wrong and what is accepted.
     """
     if spec is None or spec.strip().lower() in ("", "none", "calm"):
@@ -193,7 +194,7 @@ def parse_wind(spec: str | None) -> WindConfig | None:
     sigma = (0.0, 0.0, 0.0)
     length: tuple[float, ...] = (200.0, 200.0, 50.0)
     speed: float | None = None
-    seed = 0
+    seed = default_seed
     seen: set[str] = set()
     for raw in spec.split(";"):
         item = raw.strip()

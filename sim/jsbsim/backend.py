@@ -91,8 +91,8 @@ _CONTACT_K_N_PER_M = 5000.0  # per contact (matches the XML)
 N_PER_M_TO_LBF_PER_FPS = M_PER_FT / N_PER_LBF  # (N s/m) -> (lbf s/ft)
 
 
-class JSBSimError(RuntimeError):
-    """JSBSim could not load the aircraft, the planet, or failed to run."""
+class JSBSimError(OSError):
+    """JSBSim could not load the aircraft or the planet, or failed to run (an OSError, like a missing file)."""
 
 
 def aircraft_xml_values(path: Path | None = None) -> dict[str, float]:

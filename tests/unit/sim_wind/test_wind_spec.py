@@ -82,3 +82,8 @@ def test_gust_shape_is_one_minus_cosine():
     assert w.gust_ned_mps(11.0)[0] == pytest.approx(1.0)
     assert w.gust_ned_mps(14.01) == (0.0, 0.0, 0.0)
     assert math.isclose(w.gust_ned_mps(10.0)[0], 0.0, abs_tol=1e-12)
+
+
+def test_default_seed_from_the_cli_seed():
+    assert parse_wind("turb=light", default_seed=42).seed == 42
+    assert parse_wind("turb=light;seed=3", default_seed=42).seed == 3
