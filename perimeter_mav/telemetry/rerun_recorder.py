@@ -250,11 +250,16 @@ def _finite_or(a: FloatArray, fallback: FloatArray) -> FloatArray:
     return np.where(ok, a, fallback)
 
 
+_ERROR_WORDS = ("error:", "lost", "abort", "could not", "interrupted", "failed", "outside the fence")
+_WARN_WORDS = ("failsafe", "fence", "warning", "timeout", "timed out")
+
+
 def _event_level(text: str) -> str:
+    """TextLog level of a runner event from its wording (the runner sends plain text)."""
     low = text.lower()
-    if any(w in low for w in ("error", "lost", "abort", "could not", "interrupted")):
+    if any(w in low for w in _ERROR_WORDS):
         return rr.TextLogLevel.ERROR
-    if any(w in low for w in ("failsafe", "fence", "warn", "timeout")):
+    if any(w in low for w in _WARN_WORDS):
         return rr.TextLogLevel.WARN
     return rr.TextLogLevel.INFO
 
@@ -267,8 +272,8 @@ def default_blueprint(R_m: float | None = None) -> rrb.Blueprint:
     eye = None
     if R_m is not None:
         eye = rrb.EyeControls3D(
-            position=(2.4 * R_m, -2.9 * R_m, 1.9 * R_m),
-            look_target=(0.0, 0.0, 0.25 * R_m),
+            position=(1.5 * R_m, -1.9 * R_m, 1.25 * R_m),
+            look_target=(0.0, 0.0, 0.2 * R_m),
             eye_up=(0.0, 0.0, 1.0),
         )
     return rrb.Blueprint(
@@ -289,7 +294,7 @@ def default_blueprint(R_m: float | None = None) -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(timeline=TIMELINE_TIME, state="collapsed"),
+        rrb.TimePanel(timeline=TIMELINE_TIME, state="collapsed", play_state="following"),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
     )

@@ -185,13 +185,18 @@ def screenshot_url(
 
 
 def screenshot_rrd(
-    rrd_path: str, out_png: str | None = None, *, wait_s: float = 60.0, size: tuple[int, int] = (1400, 900)
+    rrd_path: str,
+    out_png: str | None = None,
+    *,
+    wait_s: float = 60.0,
+    min_wait_s: float = 6.0,
+    size: tuple[int, int] = (1400, 900),
 ) -> tuple[bytes, PixelStats]:
     """Serve ``rrd_path`` in the web viewer on 127.0.0.1 and screenshot it; write ``out_png`` if given."""
     server = start_web_viewer([rrd_path])
     try:
         assert server.url is not None
-        png, stats = screenshot_url(server.url, wait_s=wait_s, size=size)
+        png, stats = screenshot_url(server.url, wait_s=wait_s, min_wait_s=min_wait_s, size=size)
     finally:
         server.stop()
     if out_png:
@@ -205,12 +210,22 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Screenshot an .rrd in the web viewer (headless Chromium).")
     ap.add_argument("rrd")
     ap.add_argument("out_png")
-    ap.add_argument("--wait-s", type=float, default=60.0)
+    ap.add_argument(
+        "--wait-s", type=float, default=60.0, help="give up waiting for a rendered view after this"
+    )
+    ap.add_argument(
+        "--min-wait-s",
+        type=float,
+        default=6.0,
+        help="wait at least this long (the viewer plays the recording at 1x)",
+    )
     ap.add_argument("--size", default="1400x900", help="window size WxH")
     args = ap.parse_args(argv)
     w, h = (int(v) for v in args.size.lower().split("x"))
     try:
-        _, stats = screenshot_rrd(args.rrd, args.out_png, wait_s=args.wait_s, size=(w, h))
+        _, stats = screenshot_rrd(
+            args.rrd, args.out_png, wait_s=args.wait_s, min_wait_s=args.min_wait_s, size=(w, h)
+        )
     except RecorderError as exc:
         print(f"error: {exc}")
         return 2
