@@ -56,6 +56,7 @@ _KT_TO_MPS = 0.514444
 _FT_TO_M = 0.3048
 _PRESET_W20_KT = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
 PRESET_ALTITUDE_M = 10.0
+JSBSIM_SEVERITY = {"light": 3, "moderate": 4, "severe": 6}  # atmosphere/turbulence/milspec/severity
 DEFAULT_TURB_SPEED_FLOOR_MPS = 5.0
 
 
@@ -86,6 +87,7 @@ class WindConfig:
     turbulence_length_uvw_m: tuple[float, float, float] = (200.0, 200.0, 50.0)
     turbulence_speed_mps: float | None = None
     seed: int = 0
+    jsbsim_turbulence: str = "none"  # JSBSim backend only: its own Milspec (Dryden) model, none|light|...
     spec: str = field(default="", compare=False)  # the string it was parsed from, for logs
 
     def __post_init__(self) -> None:
@@ -110,12 +112,19 @@ class WindConfig:
             raise WindError(f"turbulence speed {v!r} m/s: accepted: 0.1 - 200 m/s")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise WindError(f"seed {self.seed!r}: accepted: an integer >= 0")
+        if self.jsbsim_turbulence not in ("none", *_PRESET_W20_KT):
+            raise WindError(
+                f"jsbturb {self.jsbsim_turbulence!r}: accepted: 'none', {', '.join(map(repr, _PRESET_W20_KT))}"
+            )
 
     @property
     def is_calm(self) -> bool:
         """True when there is no wind at all (every component zero)."""
         return not (
-            any(self.steady_ned_mps) or any(self.gust_amplitude_ned_mps) or any(self.turbulence_sigma_uvw_mps)
+            any(self.steady_ned_mps)
+            or any(self.gust_amplitude_ned_mps)
+            or any(self.turbulence_sigma_uvw_mps)
+            or self.jsbsim_turbulence != "none"
         )
 
     @property
@@ -133,6 +142,11 @@ class WindConfig:
         f = 0.5 * (1.0 - math.cos(2.0 * math.pi * tau / self.gust_duration_s))
         a = self.gust_amplitude_ned_mps
         return (a[0] * f, a[1] * f, a[2] * f)
+
+
+def preset_w20_mps(name: str) -> float:
+    """MIL-F-8785C wind speed at 20 ft (m/s) of a turbulence preset (light / moderate / severe)."""
+    return _PRESET_W20_KT[name] * _KT_TO_MPS
 
 
 def turbulence_preset(name: str, altitude_m: float = PRESET_ALTITUDE_M) -> tuple[tuple[float, ...], ...]:
@@ -153,7 +167,8 @@ def turbulence_preset(name: str, altitude_m: float = PRESET_ALTITUDE_M) -> tuple
 _ACCEPTED = (
     "accepted: ';'-separated items: steady=N,E,D (m/s NED) | gust=A@T0s/Ts or gust=N,E,D@T0s/Ts "
     "(A m/s along the steady wind, north if calm; start T0 s, duration T s) | "
-    "turb=light|moderate|severe|none|SIGMA[/LENGTH] (m/s, m) | turbspeed=V (m/s) | seed=N; "
+    "turb=light|moderate|severe|none|SIGMA[/LENGTH] (m/s, m) | turbspeed=V (m/s) | seed=N | "
+    "jsbturb=light|moderate|severe (JSBSim's own Milspec turbulence, JSBSim backend only); "
     "or 'none'. Example: 'steady=3,0,0;gust=2@10s/3s;turb=light;seed=7'"
 )
 
@@ -195,6 +210,7 @@ def parse_wind(spec: str | None, *, default_seed: int = 0) -> WindConfig | None:
     length: tuple[float, ...] = (200.0, 200.0, 50.0)
     speed: float | None = None
     seed = default_seed
+    jsbturb = "none"
     seen: set[str] = set()
     for raw in spec.split(";"):
         item = raw.strip()
@@ -231,6 +247,10 @@ def parse_wind(spec: str | None, *, default_seed: int = 0) -> WindConfig | None:
                 if l_txt:
                     ln = _floats(l_txt, item, (1, 3))
                     length = (ln[0], ln[0], ln[0]) if len(ln) == 1 else tuple(ln)
+        elif key == "jsbturb":
+            jsbturb = value.lower()
+            if jsbturb not in ("none", *_PRESET_W20_KT):
+                raise WindError(f"--wind item {item!r}: unknown JSBSim turbulence {value!r}; {_ACCEPTED}")
         elif key == "turbspeed":
             speed = _floats(value, item, (1,))[0]
         elif key == "seed":
@@ -261,6 +281,7 @@ def parse_wind(spec: str | None, *, default_seed: int = 0) -> WindConfig | None:
             turbulence_length_uvw_m=(float(length[0]), float(length[1]), float(length[2])),
             turbulence_speed_mps=speed,
             seed=seed,
+            jsbsim_turbulence=jsbturb,
             spec=spec,
         )
     except WindError as e:

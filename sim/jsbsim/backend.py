@@ -76,7 +76,7 @@ from sim.jsbsim.frames import (
 )
 from sim.models import LAND_PUSH_M, QuadModel, _steps_for
 from sim.vehicle import VehicleState
-from sim.wind import WindConfig, WindField
+from sim.wind import JSBSIM_SEVERITY, WindConfig, WindField, preset_w20_mps
 
 __all__ = ["AIRCRAFT_DIR", "PLANET_FILE", "JSBSimError", "JSBSimQuadModel", "aircraft_xml_values"]
 
@@ -276,6 +276,7 @@ class JSBSimQuadModel:
         self._vel_nodes = self._raw_nodes[3:6]
         self._wow_node = node("gear/wow")
         self._wind_nodes = [node(f"atmosphere/wind-{a}-fps") for a in ("north", "east", "down")]
+        self._total_wind_nodes = [node(f"atmosphere/total-wind-{a}-fps") for a in ("north", "east", "down")]
         self._raw = np.zeros(N_RAW)
         self._kf_lbf = float(self._p[P_KF]) / N_PER_LBF
         self._km_lbft = float(self._p[P_KM]) / NM_PER_LBFT
@@ -284,7 +285,13 @@ class JSBSimQuadModel:
         self._wind_every = max(1, round(physics_hz / 100.0))
         self._field = None if wind is None or wind.is_calm else WindField(wind, physics_hz / self._wind_every)
         self._gust_started = False
-        self._wind_now = np.zeros(3)
+        if wind is not None and wind.jsbsim_turbulence != "none":
+            # JSBSim's own Milspec (Dryden) turbulence: scales with airspeed, near zero at hover
+            self._fdm["atmosphere/randomseed"] = wind.seed
+            self._fdm["atmosphere/turb-type"] = 3
+            w20_fps = preset_w20_mps(wind.jsbsim_turbulence) / M_PER_FT
+            self._fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = w20_fps
+            self._fdm["atmosphere/turbulence/milspec/severity"] = JSBSIM_SEVERITY[wind.jsbsim_turbulence]
         self._counter = 0
         self._s = np.zeros(N_S)
         self._w_cmd = np.zeros(4)
@@ -328,7 +335,6 @@ class JSBSimQuadModel:
         w = np.array(cfg.steady_ned_mps) + field.turbulence_ned_mps(k)
         for i in range(3):
             self._wind_nodes[i].set_double_value(float(w[i]) / M_PER_FT)
-        self._wind_now = w + np.array(cfg.gust_ned_mps(field.sample_time_s(k)))
         if not self._gust_started and cfg.gust_duration_s > 0.0 and self.t_s >= cfg.gust_start_s - 1e-12:
             a = np.array(cfg.gust_amplitude_ned_mps)
             mag = float(np.linalg.norm(a))
@@ -405,10 +411,10 @@ class JSBSimQuadModel:
             "battery_v": float(self._batt_v),
             "battery_used_mah": float(x[X_CHARGE] / 3.6),
         }
-        if self.wind is not None:
-            extra["wind_north_mps"] = float(self._wind_now[0])
-            extra["wind_east_mps"] = float(self._wind_now[1])
-            extra["wind_down_mps"] = float(self._wind_now[2])
+        if self.wind is not None:  # JSBSim's total wind: steady + turbulence + cosine gust
+            extra["wind_north_mps"] = float(self._total_wind_nodes[0].get_double_value() * M_PER_FT)
+            extra["wind_east_mps"] = float(self._total_wind_nodes[1].get_double_value() * M_PER_FT)
+            extra["wind_down_mps"] = float(self._total_wind_nodes[2].get_double_value() * M_PER_FT)
         return VehicleState(
             t_s=self.t_s,
             pos_ned_m=x[0:3].copy(),

@@ -44,7 +44,8 @@ def test_steady_wind_drag_balance_angle(fdm, wind_ned):
     assert np.linalg.norm(offset) == pytest.approx(drag_n / AF.kp_xy_n_per_m, rel=1e-3)
     assert np.dot(offset, wind_ned[:2]) > 0.0
     assert np.linalg.norm(s.vel_ned_mps) < 1e-4
-    assert s.extra["wind_north_mps"] == wind_ned[0] and s.extra["wind_east_mps"] == wind_ned[1]
+    assert s.extra["wind_north_mps"] == pytest.approx(wind_ned[0], abs=1e-12)
+    assert s.extra["wind_east_mps"] == pytest.approx(wind_ned[1], abs=1e-12)
 
 
 def test_calm_config_is_bit_identical_to_no_wind():
@@ -96,3 +97,21 @@ def test_rover_ignores_wind():
     r.set_armed(True)
     r.step(1.0)
     assert np.allclose(r.state.pos_ned_m, 0.0)
+
+
+def test_jsbsim_own_turbulence_is_weak_at_hover_and_seeded():
+    w = parse_wind("jsbturb=moderate;seed=5")
+    runs = []
+    for _ in range(2):
+        v = make_vehicle("quad", fdm="jsbsim", wind=w)
+        v.set_armed(True)
+        v.reset(HOME)
+        winds = []
+        for _ in range(100):
+            v.step(0.02)
+            winds.append([v.state.extra[f"wind_{a}_mps"] for a in ("north", "east", "down")])
+        runs.append((v.state.pos_ned_m, np.array(winds)))
+    assert np.array_equal(runs[0][0], runs[1][0])
+    # JSBSim's Milspec turbulence scales with airspeed: ~0.01 m/s at hover for W20 = 15 m/s
+    assert 0.0 < np.max(np.std(runs[0][1], axis=0)) < 0.1
+    assert parse_wind("jsbturb=moderate").turbulence_sigma_uvw_mps == (0.0, 0.0, 0.0)
