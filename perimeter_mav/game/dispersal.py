@@ -14,12 +14,19 @@ global maximum's side. The first decision (and a decision on the surface itself)
 with the tie on the surface broken toward ``+theta``. The price is bounded: the chosen point's payoff is never
 more than ``margin_s`` from optimal.
 
-*Defender: hedge while tied.* While both local maxima exist and their payoffs are within ``margin_s`` of each
-other, the defender cannot know which one the intruder will take, and committing to one hands the intruder
-the other. It aims midway between the two breaching points (on the dispersal surface: straight down its
-own meridian, toward the intruder's azimuth), which keeps ``psi`` near 0 while it descends at full speed --
-the full-speed version of the sliding motion that tick-to-tick chattering approximates at reduced speed.
-Outside the tie band it aims at the global maximum.
+*Defender: continuous hedge.* While both local maxima exist, the defender cannot know which one the intruder
+will take, and committing to one hands the intruder the other. It aims at a blend of the two breaching
+angles, ``theta = w theta_best + (1 - w) theta_other`` with ``w = min(1, 1/2 + gap / (2 margin))`` and
+``gap = p(theta_best) - p(theta_other) >= 0``: midway between them on the dispersal surface (straight down
+its own meridian, toward the intruder's azimuth), sliding continuously to the global maximum as one side
+becomes better for the intruder by ``margin * R / v_D`` or more (the margin is relative, so the rule, like
+the game, is scale invariant). A continuous feedback law cannot chatter, even
+when the vehicle lags its commands (a bang-bang choice between the sides does, with a period set by the
+vehicle's response); it keeps ``psi`` near 0 while the defender descends at full speed -- the full-speed
+version of the sliding motion that tick-to-tick chattering approximates at reduced speed. The defender's
+default margin (``DEFAULT_HEDGE_MARGIN`` = 0.05 R / v_D) is wider than the intruder's: a real vehicle
+overshoots the intruder's azimuth by a few hundredths of a radian, which already opens a payoff gap of tenths
+of a second at R = 10 m.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from perimeter_mav.game import _kernels
 from perimeter_mav.game.breaching import validate_config
 
 DEFAULT_MARGIN_S = 0.05
+DEFAULT_HEDGE_MARGIN = 0.05  # the defender's margin, in units of R / v_D (0.5 s at R = 10 m, v_D = 1 m/s)
 # The far-side maximum is only looked for within this band of the dispersal surface. Off the surface the
 # payoff gap between the two maxima grows like |psi| (times R / v); for any R above ~0.2 m a 0.05 s margin is
 # exceeded well inside 0.25 rad, so the search (~10 us) is skipped where it cannot change the answer.
@@ -75,7 +83,7 @@ def _payoff(theta: float, psi: float, phi: float, r: float, R: float, nu: float,
 class DefenderHedge:
     """The defender's tie rule near the dispersal surface (see the module docstring)."""
 
-    margin_s: float = DEFAULT_MARGIN_S
+    margin: float = DEFAULT_HEDGE_MARGIN  # fraction of R / v_D
     hedged_ticks: int = 0
 
     def choose(self, psi: float, phi: float, r: float, R: float, nu: float, v_D: float = 1.0) -> float:
@@ -89,9 +97,10 @@ class DefenderHedge:
             return float(theta)
         other, found = _kernels.solve_far_side(psi, phi, r, R, nu)
         if found:
-            p_best = _payoff(theta, psi, phi, r, R, nu, v_D)
-            p_other = _payoff(other, psi, phi, r, R, nu, v_D)
-            if p_best - p_other <= self.margin_s:
+            gap = _payoff(theta, psi, phi, r, R, nu, v_D) - _payoff(other, psi, phi, r, R, nu, v_D)
+            margin_s = self.margin * R / v_D
+            w = 1.0 if margin_s <= 0.0 else min(1.0, 0.5 + max(gap, 0.0) / (2.0 * margin_s))
+            if w < 1.0:
                 self.hedged_ticks += 1
-                return 0.5 * (float(theta) + float(other))
+                return w * float(theta) + (1.0 - w) * float(other)
         return float(theta)

@@ -31,7 +31,8 @@ class GameParams:
     v_D: float = 1.0  # defender's commanded speed (velocity feed-forward)
     v_A: float = 1.0  # intruder's commanded speed
     defender_step: Literal["eq9", "arc"] = "eq9"
-    dispersal_margin_s: float = 0.05
+    dispersal_margin_s: float = 0.05  # intruder's side hysteresis
+    hedge_margin: float = 0.05  # defender's continuous hedge, in units of R / v_D
 
     def __post_init__(self) -> None:
         """Validate, naming the offending field."""
@@ -45,8 +46,10 @@ class GameParams:
             raise GameInputError("dl", self.dl, f"<= 2R = {2 * self.R!r}")
         if self.defender_step not in ("eq9", "arc"):
             raise GameInputError("defender_step", self.defender_step, "'eq9' or 'arc'")
-        if not (math.isfinite(self.dispersal_margin_s) and self.dispersal_margin_s >= 0.0):
-            raise GameInputError("dispersal_margin_s", self.dispersal_margin_s, ">= 0 seconds")
+        for name in ("dispersal_margin_s", "hedge_margin"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise GameInputError(name, v, ">= 0 seconds")
 
 
 @dataclass(frozen=True, slots=True)

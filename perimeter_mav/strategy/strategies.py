@@ -41,12 +41,11 @@ class _OptimalAim:
     policy: OptimalAim = field(init=False)
 
     def __post_init__(self) -> None:
-        margin = self.params.dispersal_margin_s
-        rule = (
-            DefenderHedge(margin)
-            if getattr(self, "role", "intruder") == "defender"
-            else SideHysteresis(margin)
-        )
+        rule: DefenderHedge | SideHysteresis
+        if getattr(self, "role", "intruder") == "defender":
+            rule = DefenderHedge(self.params.hedge_margin)
+        else:
+            rule = SideHysteresis(self.params.dispersal_margin_s)
         self.policy = OptimalAim(self.params.R, self.params.nu, rule)
 
     @property

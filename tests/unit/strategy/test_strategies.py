@@ -81,7 +81,7 @@ def test_intruder_hysteresis_costs_at_most_the_margin():
 
 
 def test_defender_hedge_holds_the_middle_while_tied():
-    rule = DefenderHedge(margin_s=0.05)
+    rule = DefenderHedge(margin=0.05)
     chosen = [rule.choose(s * 1e-6, 0.2, 20.0, 10.0, 1.0) for s in [1, -1] * 20]
     assert max(abs(t) for t in chosen) < 1e-3  # aims (nearly) straight down its meridian
     assert rule.hedged_ticks == 40
@@ -94,3 +94,24 @@ def test_params_validation_names_field():
         GameParams(R=10.0, nu=1.0, dl=0.7, dl_prime=-1.0)
     with pytest.raises(GameInputError, match="nu"):
         GameParams(R=10.0, nu=1.2, dl=0.7, dl_prime=0.7)
+
+
+def test_defender_hedge_is_continuous_across_the_dispersal_surface():
+    # A vehicle that lags its commands overshoots psi = 0 back and forth; a rule whose aim jumps with the
+    # sign of psi turns that into a limit cycle. The hedge's aim is a continuous function of psi.
+    rule = DefenderHedge()
+    psis = np.linspace(-0.06, 0.06, 1201)
+    aims = np.array([rule.choose(p, 0.25, 18.0, 10.0, 1.0) for p in psis])
+    raw = np.array([optimal_breaching(p, 0.25, 18.0, 10.0, 1.0)[0] for p in psis])
+    assert np.max(np.abs(np.diff(raw))) > 1.0  # the raw maximiser jumps from one side to the other
+    assert np.max(np.abs(np.diff(aims))) < 0.01  # the hedge slides
+    assert abs(aims[600]) < 1e-9  # on the surface: straight down the meridian
+    assert aims[0] == raw[0] and aims[-1] == raw[-1]  # far enough off the surface: the optimum
+
+
+def test_hedge_margin_is_scale_invariant():
+    for R in (3.0, 30.0, 300.0):
+        rule = DefenderHedge()
+        assert rule.choose(0.01, 0.25, 1.8 * R, R, 1.0) == pytest.approx(
+            DefenderHedge().choose(0.01, 0.25, 18.0, 10.0, 1.0), abs=1e-12
+        )
