@@ -60,23 +60,44 @@ def fence_wireframe_m(radius_m: float, altitude_m: float, n_posts: int = 8) -> l
 def great_circle_arcs_m(start_m: FloatArray, end_m: FloatArray, R_m: float, n: int = 16) -> FloatArray:
     """(k, n, 3) arcs on the sphere of radius R from the directions of ``start_m`` to those of ``end_m`` (k, 3).
 
-    Spherical linear interpolation of the unit directions (the defender's shortest path on the hemisphere);
-    nearly equal directions fall back to linear interpolation.
+    The normalised chord points (``nlerp``) lie exactly on the great circle between the two directions (the
+    defender's shortest path on the hemisphere); they are spaced unevenly in angle, which a drawing does not
+    mind. Nearly antipodal pairs, where the chord passes the centre, use spherical interpolation.
     """
     u = start_m / np.maximum(np.linalg.norm(start_m, axis=1, keepdims=True), 1e-12)
     v = end_m / np.maximum(np.linalg.norm(end_m, axis=1, keepdims=True), 1e-12)
-    cross = np.linalg.norm(np.cross(u, v), axis=1)
-    omega = np.arctan2(cross, np.sum(u * v, axis=1))[:, None, None]  # (k, 1, 1)
     s = np.linspace(0.0, 1.0, n)[None, :, None]  # (1, n, 1)
+    pts = u[:, None, :] + s * (v - u)[:, None, :]
+    norm = np.linalg.norm(pts, axis=2, keepdims=True)
+    if norm.min() < 0.2:  # within ~23 deg of antipodal somewhere: slerp those rows
+        bad = norm.min(axis=(1, 2)) < 0.2
+        pts[bad] = _slerp(u[bad], v[bad], s)
+        norm = np.linalg.norm(pts, axis=2, keepdims=True)
+    out: FloatArray = (R_m / norm) * pts
+    return out
+
+
+def _slerp(u: FloatArray, v: FloatArray, s: FloatArray) -> FloatArray:
+    """Spherical interpolation of unit vectors ``u`` -> ``v`` (k, 3) at fractions ``s`` (1, n, 1)."""
+    omega = np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.sum(u * v, axis=1))[:, None, None]
     sin_omega = np.sin(omega)
     small = np.abs(sin_omega) < 1e-9
-    safe = np.where(small, 1.0, sin_omega)
-    wa = np.where(small, 1.0 - s, np.sin((1.0 - s) * omega) / safe)
-    wb = np.where(small, s, np.sin(s * omega) / safe)
-    pts = wa * u[:, None, :] + wb * v[:, None, :]
-    pts /= np.maximum(np.linalg.norm(pts, axis=2, keepdims=True), 1e-12)
-    out: FloatArray = R_m * pts
-    return out
+    if small.any():  # exactly antipodal: any great circle will do; go over the top (+z side)
+        up = np.where(np.abs(u[:, 2:3]) < 0.9, np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]))
+        mid = up - np.sum(up * u, axis=1, keepdims=True) * u
+        mid /= np.linalg.norm(mid, axis=1, keepdims=True)
+        half = np.minimum(s, 1.0 - s) * math.pi
+        first = s <= 0.5
+        w = np.where(first, u[:, None, :], v[:, None, :])
+        alt = np.cos(half) * w + np.sin(half) * mid[:, None, :]
+        regular = np.where(small, 1.0, sin_omega)
+        reg = (np.sin((1.0 - s) * omega) * u[:, None, :] + np.sin(s * omega) * v[:, None, :]) / regular
+        out: FloatArray = np.where(small, alt, reg)
+        return out
+    res: FloatArray = (
+        np.sin((1.0 - s) * omega) * u[:, None, :] + np.sin(s * omega) * v[:, None, :]
+    ) / sin_omega
+    return res
 
 
 def quat_mul_wxyz(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -94,6 +115,23 @@ def quat_mul_wxyz(a: FloatArray, b: FloatArray) -> FloatArray:
     )
 
 
+def _left_matrix(q: FloatArray) -> FloatArray:
+    """L(q) with ``q * p = L(q) p`` for scalar-first quaternions."""
+    w, x, y, z = q
+    return np.array([[w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w]])
+
+
+def _right_matrix(q: FloatArray) -> FloatArray:
+    """R(q) with ``p * q = R(q) p`` for scalar-first quaternions."""
+    w, x, y, z = q
+    return np.array([[w, -x, -y, -z], [x, w, z, -y], [y, -z, w, x], [z, y, -x, w]])
+
+
+# q_G_FLU (xyzw) = P_xyzw * L(q_ENU_NED) * R(q_FRD_FLU) * q_NED_FRD (wxyz): one constant 4x4 matrix
+_TO_XYZW = np.array([[0.0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [1, 0, 0, 0]])
+_NED_FRD_TO_GAME_FLU = _TO_XYZW @ _left_matrix(_Q_ENU_FROM_NED_WXYZ) @ _right_matrix(_Q_FRD_FROM_FLU_WXYZ)
+
+
 def ned_frd_to_game_flu_xyzw(q_ned_frd_wxyz: FloatArray) -> FloatArray:
     """(k, 4) body FRD -> local NED quaternions (wxyz) to body FLU -> game ENU quaternions (xyzw, Rerun's).
 
@@ -102,12 +140,12 @@ def ned_frd_to_game_flu_xyzw(q_ned_frd_wxyz: FloatArray) -> FloatArray:
     have zero norm give the identity.
     """
     q = np.asarray(q_ned_frd_wxyz, dtype=float).reshape(-1, 4)
-    norm = np.linalg.norm(q, axis=1, keepdims=True)
-    bad = ~np.isfinite(norm) | (norm < 1e-9)
-    q = np.where(bad, np.array([1.0, 0.0, 0.0, 0.0]), q / np.where(bad, 1.0, norm))
-    out = quat_mul_wxyz(quat_mul_wxyz(_Q_ENU_FROM_NED_WXYZ, q), _Q_FRD_FROM_FLU_WXYZ)
-    out = np.where(bad, np.array([1.0, 0.0, 0.0, 0.0]), out)
-    return np.ascontiguousarray(out[:, [1, 2, 3, 0]])
+    norm = np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
+    bad = ~(norm > 1e-9)  # also NaN
+    out = (q / np.where(bad, 1.0, norm)) @ _NED_FRD_TO_GAME_FLU.T
+    if bad.any():
+        out = np.where(bad, np.array([0.0, 0.0, 0.0, 1.0]), out)
+    return np.ascontiguousarray(out)
 
 
 def yaw_to_xyzw(yaw_rad: FloatArray) -> FloatArray:

@@ -6,11 +6,15 @@ the constants below.
 
 Cost. ``rr.log`` costs 30-110 us per call, so logging some twenty entities per tick would cost about 1 ms.
 Instead each tick writes one row of floats into a buffer (a few microseconds) and computes the breaching
-point with :func:`perimeter_mav.game.breaching.solve` (~13 us); the per-tick entities are sent as columns
-(``send_columns``, one call per entity for all its pending rows), and only one entity is sent per tick, in
-turn. Every entity still gets exactly one row per tick, at that tick's ``sim_time`` and ``tick``; a live
-viewer sees them with a delay of one round (``len(CHANNELS)`` ticks, about one second at 20 Hz). The trails,
-the only entities whose size grows, are re-sent once per round (throttled). ``close()`` sends everything left.
+point with :func:`perimeter_mav.game.breaching.solve` (~13 us). Once per ``flush_period_s`` of game time
+(default 1 s) every per-tick entity is sent as one chunk holding all its pending rows, Arrow arrays built
+straight from the buffer (no ``Archetype.columns()`` conversion), with ``send_columns`` semantics: explicit
+``sim_time`` / ``tick`` per row, no ``log_time``. Every per-tick entity still gets exactly one row per tick;
+a live viewer sees the data up to ``flush_period_s`` late. The trails, the only entities whose size grows,
+are re-sent every ``trail_period_s`` (default 2 s; throttled, decimated to ``trail_max_points``). The
+runner calls ``tick()`` after the tick's setpoints have gone out, so the flush never delays a decision.
+``close()`` sends everything left and flushes the sinks. Measure with ``python -m
+perimeter_mav.telemetry.bench``.
 
 Timelines: ``sim_time`` (a duration, seconds of game time: 0 at the game's start, as the runner's ``t_s``
 of ``tick``) and ``tick`` (the runner's tick counter). The runner stamps events with the vehicles' sim
@@ -33,6 +37,11 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
+
+try:  # the public send_columns() minus its per-call Python checks; the columns below are built to match
+    from rerun_bindings import send_arrow_chunk as _send_arrow_chunk
+except ImportError:  # pragma: no cover - another rerun-sdk layout: fall back to rr.send_columns
+    _send_arrow_chunk = None
 
 from perimeter_mav.game.breaching import solve, warm_up
 from perimeter_mav.game.errors import GameInputError
@@ -377,6 +386,8 @@ class RerunRecorder:
             (P_COST, lambda r: [_scalar_column(r[:, _IX["cost_us"]])]),
         ]
         self._sent = 0  # absolute index of the first tick not yet sent
+        self.fast_send = _send_arrow_chunk is not None  # False: through rr.send_columns (same data)
+        self._native = stream.to_native()
         self._log_static_styles()
         atexit.register(self._atexit_close)
 
@@ -688,12 +699,24 @@ class RerunRecorder:
             rows = self._buf[self._sent - self._base : self._n]
             indexes = _indexes(rows)
             for path, build in self._channels:
-                self.rec.send_columns(path, indexes=indexes, columns=build(rows))
+                self._send(path, indexes, build(rows))
             self._sent = end
             self._flushed_t_s = float(rows[-1, 0])
         if self._n and (trails or self._flushed_t_s - self._trail_t_s >= self.trail_period_s):
             self._send_trails()
             self._trail_t_s = self._flushed_t_s
+
+    def _send(self, path: str, indexes: list[_Index], columns: list[_Column]) -> None:
+        """One chunk: ``rr.send_columns`` semantics (no ``log_tick`` / ``log_time``, explicit times)."""
+        if self.fast_send and _send_arrow_chunk is not None:
+            _send_arrow_chunk(
+                path,
+                timelines={i.name: i.array for i in indexes},
+                components={c.descriptor: c.array for c in columns},
+                recording=self._native,
+            )
+        else:
+            self.rec.send_columns(path, indexes=indexes, columns=columns)
 
     def _send_trails(self) -> None:
         lo = max(0, self._n - self.trail_window_ticks)
@@ -705,7 +728,7 @@ class RerunRecorder:
         indexes = _indexes(last)
         for path, key in ((D_TRAIL, "pd"), (A_TRAIL, "pa")):
             pts = self._buf[idx, _SL[key]]
-            self.rec.send_columns(path, indexes=indexes, columns=[_strip_column(pts[None, :, :])])
+            self._send(path, indexes, [_strip_column(pts[None, :, :])])
 
     # column builders: rows is (k, _NCOL)
     def _cols_d_body(self, rows: FloatArray) -> list[_Column]:

@@ -86,3 +86,16 @@ def test_wireframes() -> None:
     np.testing.assert_allclose(c[0], c[-1], atol=1e-12)
     fence = geo.fence_wireframe_m(20.0, 5.0, n_posts=4)
     assert len(fence) == 6 and fence[1][0, 2] == 5.0
+
+
+@pytest.mark.parametrize("end", [[-3.0, 0.0, 0.0], [-3.0, 0.05, 0.0], [-2.9, -0.5, 0.2]])
+def test_arcs_between_nearly_antipodal_directions(end: list[float]) -> None:
+    R = 3.0
+    start = np.array([[R, 0.0, 0.0]])
+    arcs = geo.great_circle_arcs_m(start, np.array([end]), R, n=13)
+    assert np.isfinite(arcs).all()
+    np.testing.assert_allclose(np.linalg.norm(arcs, axis=2), R, rtol=1e-12)
+    np.testing.assert_allclose(arcs[0, 0], start[0], atol=1e-12)
+    np.testing.assert_allclose(arcs[0, -1], R * np.array(end) / np.linalg.norm(end), atol=1e-9)
+    steps = np.linalg.norm(np.diff(arcs[0], axis=0), axis=1)
+    assert steps.max() < 0.5 * math.pi * R / 2  # no jump through the sphere

@@ -153,3 +153,20 @@ def test_cost_per_tick_is_small() -> None:
     # measured ~0.1-0.2 ms on a loaded 2-core machine (docs/rerun.md); the bound leaves room for CI noise
     assert stats["tick_cost_us_mean"] < 1500.0
     assert stats["tick_cost_us_median"] < 300.0
+
+
+def test_public_send_path_records_the_same(tmp_path: Path) -> None:
+    rows = {}
+    for fast in (True, False):
+        path = str(tmp_path / f"fast_{fast}.rrd")
+        rec = make_recorder(rrd_path=path, rerun=None, rerun_url=None)
+        rec.fast_send = fast  # type: ignore[attr-defined]
+        rec.scene(R_m=R, fence_radius_m=45.0, fence_altitude_m=15.0)
+        for k in range(25):
+            rec.tick(k * DT, k + 1, synthetic_tick(k, DT, R))
+        rec.close()
+        c = read_rrd(path)
+        rows[fast] = {e: c.entities[e].rows for e in rec.per_tick_entities + rec.throttled_entities}  # type: ignore[attr-defined]
+    for r in rows.values():
+        r.pop(rrec.P_COST)  # the recorder's own timing differs from run to run
+    assert rows[True] == rows[False]
