@@ -285,6 +285,10 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--quiet", action="store_true", help="only the outcome")
     play.set_defaults(func=_cmd_play)
 
+    from mission.experiments import build_experiment_parser
+
+    build_experiment_parser(sub)
+
     bench = sub.add_parser("bench", help="benchmarks", allow_abbrev=False)
     bench.add_argument("what", choices=["solver", "sim", "loop"], help="what to measure")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
