@@ -396,7 +396,8 @@ class WindField:
                     y[k] = c0 * x0 + c1 * x1
                     x0, x1 = p00 * x0 + p01 * x1 + e0, p10 * x0 + p11 * x1 + e1
                 self._x[i] = np.array([x0, x1])
-        return out @ self._uvw_to_ned.T
+        ned: np.ndarray = out @ self._uvw_to_ned.T
+        return ned
 
     def turbulence_ned_mps(self, k: int) -> np.ndarray:
         """The Dryden turbulence (m/s, NED) at sample index ``k`` (>= the first index not yet discarded)."""
@@ -407,7 +408,8 @@ class WindField:
         while k >= self._block_start + len(self._block):
             self._block_start += len(self._block)
             self._block = self._generate(_BLOCK)
-        return self._block[k - self._block_start]
+        sample: np.ndarray = self._block[k - self._block_start]
+        return sample
 
     def sample_time_s(self, k: int) -> float:
         """Sim time (s) of sample ``k``."""
@@ -416,7 +418,8 @@ class WindField:
     def wind_ned_mps(self, k: int) -> np.ndarray:
         """Total wind (m/s, NED) at sample ``k``: steady + gust + turbulence."""
         g = self.config.gust_ned_mps(self.sample_time_s(k))
-        return self._steady + np.array(g) + self.turbulence_ned_mps(k)
+        total: np.ndarray = self._steady + np.array(g) + self.turbulence_ned_mps(k)
+        return total
 
     def series(self, n: int) -> np.ndarray:
         """The first ``n`` samples of the total wind as an ``(n, 3)`` array (for analysis and tests)."""
@@ -468,7 +471,7 @@ class WindQuadModel(QuadModel):
     @property
     def state(self) -> VehicleState:
         """:attr:`QuadModel.state` with the current wind in ``extra``."""
-        st = QuadModel.state.fget(self)  # type: ignore[attr-defined]
+        st: VehicleState = QuadModel.state.fget(self)  # type: ignore[attr-defined]
         w = self._p[P_WIND : P_WIND + 3]
         st.extra["wind_north_mps"] = float(w[0])
         st.extra["wind_east_mps"] = float(w[1])

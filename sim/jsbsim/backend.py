@@ -75,7 +75,7 @@ from sim.jsbsim.frames import (
     ned_to_geodetic,
 )
 from sim.models import LAND_PUSH_M, QuadModel, _steps_for
-from sim.vehicle import VehicleState
+from sim.vehicle import MotionRef, VehicleState
 from sim.wind import JSBSIM_SEVERITY, WindConfig, WindField, preset_w20_mps
 
 __all__ = ["AIRCRAFT_DIR", "PLANET_FILE", "JSBSimError", "JSBSimQuadModel", "aircraft_xml_values"]
@@ -238,12 +238,6 @@ class JSBSimQuadModel:
     kind = "quad"
     fdm_name = "jsbsim"
 
-    command = QuadModel.command
-    set_param = QuadModel.set_param
-    get_params = QuadModel.get_params
-    set_armed = QuadModel.set_armed
-    reference = QuadModel.reference
-
     def __init__(
         self,
         airframe: QuadAirframe,
@@ -304,6 +298,29 @@ class JSBSimQuadModel:
         self._landed = False
         self._batt_v = airframe.battery_full_v
         self.reset(np.zeros(3), 0.0)
+
+    # ---- shared with QuadModel: its own methods on the same shaper / limit / state arrays ----
+    def command(self, ref: MotionRef) -> None:
+        """Set the motion target (NED; None = not given): :meth:`sim.models.QuadModel.command`."""
+        QuadModel.command(self, ref)  # type: ignore[arg-type]
+
+    def set_param(self, name: str, value: float) -> None:
+        """Set a named limit (units in the name): :meth:`sim.models.QuadModel.set_param`."""
+        QuadModel.set_param(self, name, value)  # type: ignore[arg-type]
+
+    def get_params(self) -> dict[str, float]:
+        """The settable limits with their current values: :meth:`sim.models.QuadModel.get_params`."""
+        return QuadModel.get_params(self)  # type: ignore[arg-type]
+
+    def set_armed(self, armed: bool) -> None:
+        """Arm (controller active, rotors >= idle) or disarm: :meth:`sim.models.QuadModel.set_armed`."""
+        QuadModel.set_armed(self, armed)  # type: ignore[arg-type]
+
+    @property
+    def reference(self) -> MotionRef:
+        """The shaped reference the SO(3) controller tracks: :attr:`sim.models.QuadModel.reference`."""
+        ref: MotionRef = QuadModel.reference.fget(self)  # type: ignore[attr-defined]
+        return ref
 
     # ---- JSBSim I/O ----
     def _read_state(self) -> None:
