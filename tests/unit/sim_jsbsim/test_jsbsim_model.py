@@ -83,3 +83,9 @@ def test_reference_is_shared_controller_state():
     r = q.reference
     assert r.vel_ned_mps[0] == pytest.approx(1.0, abs=1e-6)
     assert q.state.vel_ned_mps[0] == pytest.approx(1.0, abs=0.1)
+
+
+def test_bench_function_runs():
+    from sim.jsbsim.bench import jsbsim_realtime_factor
+
+    assert jsbsim_realtime_factor(1.0) > 2.0  # ~60-80x on the project VM; a loose floor for shared CI
