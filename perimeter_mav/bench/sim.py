@@ -1,5 +1,8 @@
 """``perimeter-mav bench sim``: real-time factor of one simulated vehicle in lockstep.
 
+``jsbsim_realtime_factor`` is the same quadrotor on the JSBSim flight-dynamics backend (physics model and
+controller only, see docs/jsbsim-and-wind.md).
+
 The whole vehicle runs as in ``perimeter-sim --lockstep``: 1 kHz physics with the SO(3) controller (quad) or
 the rover model, the autopilot layer at its 10 ms tick, and every telemetry stream encoded into MAVLink 2
 frames at its default rate -- but not sent (no sockets), so the figure is the vehicle's own cost.
@@ -71,7 +74,10 @@ def _vehicle_rtf(kind: str, sim_s: float, repeats: int) -> float:
 
 def run(sim_s: float = 20.0, repeats: int = 3) -> dict[str, float]:
     """Real-time factors of the quadrotor and the rover (median of ``repeats`` runs of ``sim_s``)."""
+    from sim.jsbsim.bench import jsbsim_realtime_factor
+
     return {
         "quad_realtime_factor": _vehicle_rtf("quad", sim_s, repeats),
         "rover_realtime_factor": _vehicle_rtf("rover", sim_s, repeats),
+        "jsbsim_realtime_factor": statistics.median(jsbsim_realtime_factor() for _ in range(repeats)),
     }
