@@ -149,6 +149,20 @@ def _make_model(args: argparse.Namespace) -> object:
     return model
 
 
+def _check_params(args: argparse.Namespace) -> None:
+    from sim.autopilot.ardupilot import ArduPilotFlavour
+    from sim.autopilot.params import ParamTable
+    from sim.autopilot.px4 import PX4Flavour
+
+    flavour = ArduPilotFlavour(args.vehicle) if args.autopilot == "ardupilot" else PX4Flavour(args.vehicle)
+    table = ParamTable(flavour.param_specs())
+    for name, value in args.param:
+        try:
+            table.set(name, value)
+        except ParamError as exc:
+            raise CliError(f"--param {name}={value:g}: {exc} ({args.autopilot} {args.vehicle})") from exc
+
+
 def _configure(args: argparse.Namespace) -> VehicleServer:
     if args.instance < 0 or args.instance > 99:
         raise CliError(f"--instance {args.instance}: accepted 0..99")
@@ -169,6 +183,7 @@ def _configure(args: argparse.Namespace) -> VehicleServer:
             key = signing_key_from_text(args.signing_key)
         except SigningKeyError as exc:
             raise CliError(str(exc)) from exc
+    _check_params(args)  # before the (slower) model build, so a typo fails fast
     model = _make_model(args)
     model.reset(np.zeros(3), math.radians(heading))  # type: ignore[attr-defined]
     try:

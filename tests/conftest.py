@@ -101,6 +101,12 @@ class SimProcess:
 
 
 @pytest.fixture
+def udp_port() -> int:
+    """A free UDP port on 127.0.0.1."""
+    return free_udp_port()
+
+
+@pytest.fixture
 def start_sim() -> Iterator:
     """Factory: ``start_sim("--autopilot", "px4", ...)`` -> SimProcess; all are stopped at teardown."""
     procs: list[SimProcess] = []
