@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 LOOPBACK = "127.0.0.1"
+NATIVE_GRACE_S = 1.0  # a native viewer still running this long after opening its port has a window
 RRD_MAGIC = b"RRF2"  # the first bytes of every .rrd file written by rerun-sdk 0.41
 
 
@@ -157,6 +158,16 @@ def start_native_viewer(files: Sequence[str] = (), *, timeout_s: float = 20.0) -
     rp = RerunProcess(proc, grpc_port)
     try:
         wait_for_port(grpc_port, timeout_s, proc)
+        # the viewer opens its port before its window: one that cannot open a window exits just after
+        deadline = time.monotonic() + NATIVE_GRACE_S
+        while time.monotonic() < deadline:
+            if proc.poll() is not None:
+                raise RecorderError(
+                    f"rerun viewer exited with status {proc.returncode} right after starting "
+                    f"(DISPLAY={os.environ.get('DISPLAY')!r}, WAYLAND_DISPLAY={os.environ.get('WAYLAND_DISPLAY')!r} "
+                    "unusable?)"
+                )
+            time.sleep(0.05)
     except BaseException:
         rp.stop()
         raise

@@ -21,7 +21,7 @@ import pytest
 
 pytest.importorskip("rerun")
 
-from perimeter_mav.telemetry import make_recorder
+from perimeter_mav.telemetry import RecorderError, make_recorder, view_main
 from perimeter_mav.telemetry import rerun_recorder as rrec
 from perimeter_mav.telemetry.bench import synthetic_tick
 from perimeter_mav.telemetry.rrd_read import read_rrd
@@ -151,3 +151,20 @@ def test_view_web_prints_the_url_and_stops_on_ctrl_c(tmp_path: Path) -> None:
         if proc.stdout:
             proc.stdout.close()
     assert _group_gone(proc.pid)
+
+
+def test_spawn_with_an_unusable_display_fails_clearly(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    if Path("/tmp/.X11-unix/X97").exists():
+        pytest.skip("an X server runs on :97")
+    monkeypatch.setenv("DISPLAY", ":97")
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    t0 = time.monotonic()
+    with pytest.raises(RecorderError, match="viewer exited"):
+        make_recorder(rrd_path=str(tmp_path / "x.rrd"), rerun="spawn", rerun_url=None)
+    assert time.monotonic() - t0 < 15.0
+    rrd = tmp_path / "v.rrd"
+    rec = make_recorder(rrd_path=str(rrd), rerun=None, rerun_url=None)
+    rec.close()
+    assert view_main(str(rrd), web=False) == 2
