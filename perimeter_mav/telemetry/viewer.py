@@ -157,16 +157,21 @@ def start_native_viewer(files: Sequence[str] = (), *, timeout_s: float = 20.0) -
     )
     rp = RerunProcess(proc, grpc_port)
     try:
-        wait_for_port(grpc_port, timeout_s, proc)
-        # the viewer opens its port before its window: one that cannot open a window exits just after
+        hint = (
+            f"(DISPLAY={os.environ.get('DISPLAY')!r}, WAYLAND_DISPLAY={os.environ.get('WAYLAND_DISPLAY')!r} "
+            "unusable?)"
+        )
+        try:
+            wait_for_port(grpc_port, timeout_s, proc)
+        except RecorderError as exc:
+            if proc.poll() is None:
+                raise
+            raise RecorderError(f"rerun viewer exited with status {proc.returncode} on start {hint}") from exc
+        # the viewer may open its port before its window: one that cannot open a window exits just after
         deadline = time.monotonic() + NATIVE_GRACE_S
         while time.monotonic() < deadline:
             if proc.poll() is not None:
-                raise RecorderError(
-                    f"rerun viewer exited with status {proc.returncode} right after starting "
-                    f"(DISPLAY={os.environ.get('DISPLAY')!r}, WAYLAND_DISPLAY={os.environ.get('WAYLAND_DISPLAY')!r} "
-                    "unusable?)"
-                )
+                raise RecorderError(f"rerun viewer exited with status {proc.returncode} on start {hint}")
             time.sleep(0.05)
     except BaseException:
         rp.stop()
