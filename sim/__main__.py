@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import socket
 import sys
 from collections.abc import Sequence
 
@@ -149,6 +150,15 @@ def _make_model(args: argparse.Namespace) -> object:
     return model
 
 
+def _resolve(host: str, port: int) -> tuple[str, int]:
+    """--out HOST -> an IPv4 address, once (sendto would resolve a name on every datagram)."""
+    try:
+        infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+    except (OSError, UnicodeError) as exc:
+        raise CliError(f"--out {host}:{port}: cannot resolve {host!r} ({exc})") from exc
+    return infos[0][4][0], port
+
+
 def _check_params(args: argparse.Namespace) -> None:
     from sim.autopilot.ardupilot import ArduPilotFlavour
     from sim.autopilot.params import ParamTable
@@ -198,9 +208,10 @@ def _configure(args: argparse.Namespace) -> VehicleServer:
         )
     except ParamError as exc:
         raise CliError(f"--param: {exc}") from exc
+    outs = [_resolve(host, p) for host, p in args.out]
     clock = LockstepClock() if args.lockstep else RealtimeClock(args.speedup)
     try:
-        return VehicleServer(protocol, clock, ServerConfig((args.host, port), list(args.out), key))
+        return VehicleServer(protocol, clock, ServerConfig((args.host, port), outs, key))
     except OSError as exc:
         raise CliError(f"cannot listen on udp {args.host}:{port}: {exc.strerror or exc}") from exc
 

@@ -301,6 +301,9 @@ class VehicleServer:
         self.clock.grant(adv.ticks)
         while self.clock.take():
             self.tick()
+            if self._stop:  # SIGINT/SIGTERM during a long advance: stop now, no ACK
+                self.clock.granted_ticks = 0
+                return
         ack = mav.MAVLink_command_ack_message(
             MAV_CMD_LOCKSTEP_ADVANCE,
             MAV_RESULT_ACCEPTED,
