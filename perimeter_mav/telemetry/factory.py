@@ -5,7 +5,9 @@ rerun-sdk is imported only when a Rerun sink is asked for, so the package works 
 
 from __future__ import annotations
 
+import socket
 import sys
+import urllib.parse
 from typing import Any
 
 from perimeter_mav.telemetry.base import NullRecorder, Recorder
@@ -20,6 +22,7 @@ from perimeter_mav.telemetry.viewer import (
 
 RERUN_MODES = ("spawn", "connect", "serve")
 RERUN_PIN = "rerun-sdk==0.41.0"
+DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"  # rerun's default for connect
 
 
 def _import_rerun() -> Any:
@@ -31,6 +34,22 @@ def _import_rerun() -> Any:
     if not version.startswith("0.41."):
         print(f"warning: rerun-sdk {version} found; this project is tested with {RERUN_PIN}", file=sys.stderr)
     return rr
+
+
+def _check_reachable(url: str, timeout_s: float = 2.0) -> None:
+    """Fail at once, with the URL, when nothing listens where ``--rerun connect`` should stream to."""
+    parsed = urllib.parse.urlparse(url)
+    if parsed.scheme not in ("rerun", "rerun+http", "rerun+https") or not parsed.hostname:
+        raise RecorderError(f"--rerun-url {url!r}: expected rerun+http://HOST:PORT/proxy")
+    port = parsed.port or (443 if parsed.scheme == "rerun+https" else 9876)
+    try:
+        with socket.create_connection((parsed.hostname, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise RecorderError(
+            f"--rerun connect: no Rerun viewer at {url} ({exc.strerror or exc}); start one with `rerun`, "
+            "or use --rerun spawn / serve"
+        ) from exc
 
 
 def make_recorder(
@@ -82,7 +101,9 @@ def make_recorder(
             sinks.append(rr.GrpcSink(grpc_url(server.grpc_port)))
             server_to_stop = None  # the user's window outlives the recording
         elif rerun == "connect":
-            sinks.append(rr.GrpcSink(rerun_url) if rerun_url else rr.GrpcSink())
+            url = rerun_url or DEFAULT_VIEWER_URL
+            _check_reachable(url)
+            sinks.append(rr.GrpcSink(url))
             server_to_stop = None
         elif rerun == "serve":
             server = start_web_viewer()

@@ -362,6 +362,7 @@ class RerunRecorder:
         self._closed = False
         self.tick_cost_us: list[float] = []
         self.flush_period_s = float(flush_period_s)
+        self.flush_timeout_s = 5.0  # close(): how long to wait for the sinks
         self.trail_period_s = float(trail_period_s)
         self._flushed_t_s = -math.inf  # game time of the last flush / trail update
         self._trail_t_s = -math.inf
@@ -618,7 +619,10 @@ class RerunRecorder:
             if self._t0_s is None:
                 self.scene_missing_flush()
             self._flush_all(trails=True)
-            self.rec.flush(timeout_sec=10.0)
+            try:
+                self.rec.flush(timeout_sec=self.flush_timeout_s)
+            except RuntimeError as exc:  # a live sink that went away; the file sink has its data
+                self.log(f"warning: rerun: {exc} (live viewer gone?)")
         finally:
             if self.server is not None:
                 try:

@@ -168,3 +168,43 @@ def test_spawn_with_an_unusable_display_fails_clearly(
     rec = make_recorder(rrd_path=str(rrd), rerun=None, rerun_url=None)
     rec.close()
     assert view_main(str(rrd), web=False) == 2
+
+
+def test_ctrl_c_mid_game_leaves_a_complete_file(tmp_path: Path) -> None:
+    """A process killed by Ctrl-C without closing its recorder: the atexit hook flushes every tick."""
+    path = tmp_path / "interrupted.rrd"
+    code = f"""
+import sys
+from perimeter_mav.telemetry import make_recorder
+from perimeter_mav.telemetry.bench import synthetic_tick
+rec = make_recorder(rrd_path={str(path)!r}, rerun=None, rerun_url=None)
+rec.event(0.0, "game start")
+rec.scene(R_m=10.0, fence_radius_m=45.0, fence_altitude_m=15.0)
+k = 0
+while True:
+    k += 1
+    rec.tick(0.05 * k, k, synthetic_tick(k, 0.05, 10.0))
+    if k == 37:
+        print("37", flush=True)
+    if k == 5000:
+        raise SystemExit("not interrupted")
+"""
+    env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env=env, start_new_session=True
+    )
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == "37"
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(20)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        if proc.stdout:
+            proc.stdout.close()
+    c = read_rrd(str(path))
+    rows = c.entities[rrec.D_BODY].rows
+    assert len(rows) >= 37
+    assert [r["tick"] for r in rows] == list(range(1, len(rows) + 1))  # every tick up to the interrupt
+    assert c.row_counts()[rrec.P_PAYOFF] == len(rows)

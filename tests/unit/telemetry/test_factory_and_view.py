@@ -66,3 +66,15 @@ def test_the_package_does_not_import_rerun() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_connect_to_nothing_fails_at_once() -> None:
+    pytest.importorskip("rerun")
+    from perimeter_mav.telemetry.viewer import free_port, grpc_url
+
+    t0 = time.monotonic()
+    with pytest.raises(RecorderError, match=r"no Rerun viewer at rerun\+http://127\.0\.0\.1:"):
+        make_recorder(rrd_path=None, rerun="connect", rerun_url=grpc_url(free_port()))
+    with pytest.raises(RecorderError, match=r"expected rerun\+http://HOST:PORT/proxy"):
+        make_recorder(rrd_path=None, rerun="connect", rerun_url="http://127.0.0.1:1/")
+    assert time.monotonic() - t0 < 5.0
