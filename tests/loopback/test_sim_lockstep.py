@@ -20,7 +20,7 @@ def _fly_script(link):
 
     def keep(msgs):
         lp = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]
-        payloads.extend(bytes(m.get_payload()) for m in lp)
+        payloads.extend(bytes(m.get_msgbuf()) for m in lp)  # whole frames: seq, time, position
         last.extend(lp[-1:])
         return msgs
 
@@ -81,3 +81,48 @@ def test_lockstep_advance_refused_in_realtime(start_sim, lockstep_link):
     ack, msgs = link.command(31010, 1.0)
     assert ack.result == mav.MAV_RESULT_DENIED
     assert any(m.get_type() == "STATUSTEXT" and "realtime" in m.text for m in msgs)
+
+
+def _rover_script(link):
+    link.advance(1.5)
+    assert link.command(mav.MAV_CMD_DO_SET_MODE, 1, 6)[0].result == mav.MAV_RESULT_DENIED  # no stream yet
+    out = []
+    last = None
+    for i in range(80):
+        link.send(
+            mav.MAVLink_set_position_target_local_ned_message(
+                0, 1, 1, mav.MAV_FRAME_LOCAL_NED, POS_ONLY, 8.0, 3.0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0
+            )
+        )
+        if i == 2:
+            assert link.command(mav.MAV_CMD_DO_SET_MODE, 1, 6)[0].result == 0
+            assert link.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)[0].result == 0
+        lp = [m for m in link.advance(0.1) if m.get_type() == "LOCAL_POSITION_NED"]
+        out += [bytes(m.get_msgbuf()) for m in lp]
+        last = lp[-1]
+    return out, last
+
+
+def test_lockstep_rover_px4_is_deterministic(start_sim, lockstep_link):
+    runs = []
+    for _ in range(2):
+        sp = start_sim("--lockstep", "--vehicle", "rover", "--autopilot", "px4")
+        runs.append(_rover_script(lockstep_link(sp.port)))
+        sp.stop()
+    (bytes_a, _), (bytes_b, last) = runs
+    assert len(bytes_a) == 80 and bytes_a == bytes_b
+    assert abs(last.x - 8.0) < 1.0 and abs(last.y - 3.0) < 1.0
+
+
+def test_two_vehicles_advance_together(start_sim, lockstep_link):
+    """The game runner's pattern: one advance to each vehicle, then read both up to their ACKs."""
+    a = lockstep_link(start_sim("--lockstep", "--instance", "0").port, sysid=1)
+    b = lockstep_link(start_sim("--lockstep", "--instance", "1", "--vehicle", "rover").port, sysid=2)
+    for step in range(1, 21):
+        for link in (a, b):
+            link.send(mav.MAVLink_command_long_message(link.sysid, 1, 31010, 0, 0.05, 0, 0, 0, 0, 0, 0))
+        acks = [
+            link.recv_all(lambda m: m.get_type() == "COMMAND_ACK" and m.command == 31010)[-1]
+            for link in (a, b)
+        ]
+        assert [ack.result_param2 for ack in acks] == [50 * step, 50 * step]
