@@ -110,6 +110,7 @@ class Autopilot:
         self._pending_takeoff_alt_m: float | None = None
         self._fence_breached = False
         self._gcs_last_s: float | None = None
+        self._gcs_failsafe_active = False
         self._ref: MotionRef = _GROUND_IDLE
         self.last_ref: MotionRef = _GROUND_IDLE
         self._state: VehicleState | None = None
@@ -274,6 +275,7 @@ class Autopilot:
                 MAV_SEVERITY_CRITICAL,
             )
         self._enter_mode(spec)
+        self.failsafe = None  # the operator took over
         return Outcome(MAV_RESULT_ACCEPTED)
 
     def _enter_mode(self, spec: ModeSpec) -> None:
@@ -557,17 +559,22 @@ class Autopilot:
                 self._capture_hold()
                 self._update_ref_for_mode()
         _gcs_id, gcs_timeout_s, gcs_action = fl.gcs_failsafe(self.params)
-        if (
+        gcs_lost = (
             gcs_action is not FailsafeAction.NONE
             and self._gcs_last_s is not None
             and t - self._gcs_last_s > gcs_timeout_s
-            and self.failsafe != "GCS Failsafe"
-        ):
+        )
+        if gcs_lost and not self._gcs_failsafe_active:
+            self._gcs_failsafe_active = True  # once per loss, as ArduPilot does
             if self.kind == "quad" and self.landed:
                 self._do_disarm("GCS Failsafe: disarming")
             else:
                 self._failsafe_to(gcs_action, "GCS Failsafe")
-                self.failsafe = "GCS Failsafe"
+        elif not gcs_lost and self._gcs_failsafe_active:
+            self._gcs_failsafe_active = False
+            if self.failsafe == "GCS Failsafe":
+                self.failsafe = None
+            self.say("GCS Failsafe Cleared")
         fence = fl.fence(self.params)
         if fence.enabled and not (self.kind == "quad" and self.landed):
             outside = self._outside_fence(st.pos_ned_m)
@@ -583,6 +590,8 @@ class Autopilot:
                     self._failsafe_to(fence.action, text)
             elif not outside and self._fence_breached:
                 self._fence_breached = False
+                if self.failsafe is not None and "ence" in self.failsafe:
+                    self.failsafe = None
                 self.say("Fence breach cleared" if fl.name == "ardupilot" else "Geofence: back inside")
 
     def _behaviour_tick(self, st: VehicleState) -> None:
