@@ -8,6 +8,7 @@ from __future__ import annotations
 import socket
 import sys
 import urllib.parse
+import uuid
 from typing import Any
 
 from perimeter_mav.telemetry.base import NullRecorder, Recorder
@@ -67,7 +68,8 @@ def make_recorder(
     - ``rrd_path``: write the recording to this .rrd file, incrementally (flushed on ``close()``).
     - ``rerun``: ``None``; ``"spawn"`` (the native viewer, its server on 127.0.0.1: needs a display, else
       :class:`RecorderError` at once); ``"connect"`` (stream to a running viewer at ``rerun_url``, default
-      ``rerun+http://127.0.0.1:9876/proxy``); ``"serve"`` (the web viewer and its gRPC proxy on 127.0.0.1,
+      ``rerun+http://127.0.0.1:9876/proxy``; :class:`RecorderError` at once when nothing listens there);
+      ``"serve"`` (the web viewer and its gRPC proxy on 127.0.0.1,
       free ports; the URL is printed; with ``wait_on_close`` the recorder's ``close()`` keeps serving until
       Ctrl-C, then stops the viewer's process group).
     - Both a file and a live sink at once when both are given.
@@ -85,7 +87,9 @@ def make_recorder(
     rr = _import_rerun()
     from perimeter_mav.telemetry.rerun_recorder import RerunRecorder, default_blueprint
 
-    stream = rr.RecordingStream(app_id, recording_id=None)
+    # a fresh id per recorder: the SDK's default is one id per process, which would merge the games of a
+    # sweep into one recording when their files are opened together
+    stream = rr.RecordingStream(app_id, recording_id=uuid.uuid4())
     sinks: list[Any] = []
     server: RerunProcess | None = None
     try:

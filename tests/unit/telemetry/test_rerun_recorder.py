@@ -170,3 +170,15 @@ def test_public_send_path_records_the_same(tmp_path: Path) -> None:
     for r in rows.values():
         r.pop(rrec.P_COST)  # the recorder's own timing differs from run to run
     assert rows[True] == rows[False]
+
+
+def test_each_recorder_is_its_own_recording(tmp_path: Path) -> None:
+    import rerun as rr
+
+    ids = set()
+    for i in range(2):
+        path = str(tmp_path / f"g{i}.rrd")
+        rec = make_recorder(rrd_path=path, rerun=None, rerun_url=None)
+        rec.close()
+        ids.add(rr.chunk.RrdReader(path).recordings()[0].recording_id)
+    assert len(ids) == 2
