@@ -373,3 +373,43 @@ def test_telemetry_encoder_builds_frames_without_sockets():
     kinds = [codec.parse_buffer(f)[0].get_type() for f in frames]
     assert {"HEARTBEAT", "LOCAL_POSITION_NED", "ODOMETRY", "GLOBAL_POSITION_INT", "SYS_STATUS"} <= set(kinds)
     assert all(f[0] == 0xFD for f in frames)
+
+
+def test_set_mode_message_command_int_and_streams_content(ardupilot):
+    link = ardupilot
+    link.advance(1.5)
+    link.send(mav.MAVLink_set_mode_message(1, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, AP_GUIDED))
+    ack = last(link.recv_all(lambda m: m.get_type() == "COMMAND_ACK"), "COMMAND_ACK")
+    assert ack.command == mav.MAVLINK_MSG_ID_SET_MODE and ack.result == 0  # ArduPilot acks SET_MODE as 11
+    link.send(
+        mav.MAVLink_command_int_message(1, 1, 0, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 1, 0, 0, 0, 0, 0, 0)
+    )
+    ack = last(link.recv_all(lambda m: m.get_type() == "COMMAND_ACK"), "COMMAND_ACK")
+    assert ack.command == mav.MAV_CMD_COMPONENT_ARM_DISARM and ack.result == 0
+    link.send(
+        mav.MAVLink_command_int_message(1, 1, 0, mav.MAV_CMD_DO_SET_ROI_NONE, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    )
+    ack = last(link.recv_all(lambda m: m.get_type() == "COMMAND_ACK"), "COMMAND_ACK")
+    assert ack.result == mav.MAV_RESULT_UNSUPPORTED
+    # commands for another system are not ours: no ack at all
+    link.send(
+        mav.MAVLink_command_long_message(42, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)
+    )
+    assert not [m for m in link.recv_all(timeout_s=0.3) if m.get_type() == "COMMAND_ACK"]
+    assert link.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0)[0].result == 0
+    msgs = link.advance(4.0)
+    q = last(msgs, "ATTITUDE_QUATERNION")
+    assert abs(q.q1**2 + q.q2**2 + q.q3**2 + q.q4**2 - 1.0) < 1e-5
+    att = last(msgs, "ATTITUDE")
+    assert abs(math.degrees(att.yaw) % 360 - 353.0) < 1.0  # home heading
+    odo, lp = last(msgs, "ODOMETRY"), last(msgs, "LOCAL_POSITION_NED")
+    assert odo.frame_id == mav.MAV_FRAME_LOCAL_NED and odo.child_frame_id == mav.MAV_FRAME_BODY_FRD
+    assert abs(odo.z - lp.z) < 0.1 and abs(odo.z + 3.0) < 0.2
+    esys = last(msgs, "EXTENDED_SYS_STATE")
+    assert esys.landed_state == mav.MAV_LANDED_STATE_IN_AIR
+    hb = last(msgs, "HEARTBEAT")
+    assert hb.system_status == mav.MAV_STATE_ACTIVE and hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
+    bat = last(msgs, "BATTERY_STATUS")
+    assert 14000 < sum(bat.voltages[:4]) < 17000 and 0 < bat.battery_remaining <= 100
+    pt = last(msgs, "POSITION_TARGET_LOCAL_NED")
+    assert abs(pt.z + 3.0) < 1e-3 and not pt.type_mask & 0b111
