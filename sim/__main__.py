@@ -27,7 +27,7 @@ _EPILOG = f"""\
 ports: listens on UDP 127.0.0.1:{BASE_PORT}+{PORT_STRIDE}*N for --instance N unless --port is given; every
   address that sends a datagram gets the telemetry; each --out HOST:PORT is pushed to as well.
   The default --sysid is N+1 (as PX4 SITL's multi-instance).
-home: --home LAT,LON,ALT,HEADING (deg, deg, m AMSL, deg); default {",".join(f"{v:g}" for v in DEFAULT_HOME)}.
+home: --home LAT,LON,ALT,HEADING (deg, deg, m AMSL, deg); default {",".join(str(v) for v in DEFAULT_HOME)}.
   The local NED origin is home.
 lockstep protocol (--lockstep): time stands still until a client sends COMMAND_LONG
   MAV_CMD_USER_1 (31010) to this system, component 1, with param1 = seconds to advance (>= 0, rounded to

@@ -176,3 +176,33 @@ def test_mavproxy_arm_takeoff_goto(start_sim, tmp_path, autopilot):
     finally:
         mp.stop()
         lis.sock.close()
+
+
+@pytest.mark.skipif(MAVPROXY is None, reason="mavproxy not installed")
+def test_mavproxy_signing_passphrase(start_sim, tmp_path):
+    lis = Listener()
+    sp = start_sim("--signing-key", "perimeter-test", "--speedup", "3", "--out", f"127.0.0.1:{lis.port}")
+    mp = MavProxy(f"udpout:127.0.0.1:{sp.port}", tmp_path)
+    try:
+        mp.wait_for("online system 1", 30)
+        mp.wait_for("GPS lock", 15)
+        mp.send("mode guided")  # unsigned: dropped by the vehicle, which says so
+        mp.wait_for("Signing required", 15)
+        assert "DO_SET_MODE: ACCEPTED" not in mp.read()
+        mp.send("signing key perimeter-test")  # MAVProxy now signs with SHA-256(passphrase)
+        time.sleep(0.5)
+        mp.send("mode guided")
+        mp.wait_for("DO_SET_MODE: ACCEPTED", 10)
+        mp.send("arm throttle")
+        mp.wait_for("COMPONENT_ARM_DISARM: ACCEPTED", 10)
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline:
+            lis.pump()
+            hb = lis.latest.get("HEARTBEAT")
+            if hb is not None and hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == 4:
+                break
+        else:
+            raise AssertionError("vehicle did not report GUIDED + armed")
+    finally:
+        mp.stop()
+        lis.sock.close()
