@@ -164,6 +164,40 @@ def _finish(args: argparse.Namespace, result: dict) -> int:
     return 0 if result.get("winner") else 1
 
 
+def _recorder(args: argparse.Namespace, scenario: object):  # -> Recorder
+    """The recorder the flags ask for (a null recorder without --rrd / --rerun)."""
+    from perimeter_mav.telemetry import RecorderError, make_recorder
+
+    try:
+        return make_recorder(
+            rrd_path=args.rrd,
+            rerun=args.rerun,
+            rerun_url=args.rerun_url,
+            nu=scenario.nu,  # type: ignore[attr-defined]
+            defender_speed_mps=scenario.defender_speed_mps,  # type: ignore[attr-defined]
+        )
+    except RecorderError as exc:
+        raise CliError(f"perimeter-mav {args.command}: {exc}") from None
+
+
+def _recorded(rec: object, play: object) -> dict:
+    """Run ``play(recorder)``, hand the result to the recorder, always close it."""
+    from perimeter_mav.telemetry import record_result
+
+    try:
+        result = play(rec)  # type: ignore[operator]
+        record_result(rec, result)  # type: ignore[arg-type]
+        return result  # type: ignore[no-any-return]
+    finally:
+        rec.close()  # type: ignore[attr-defined]
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from perimeter_mav.telemetry import view_main
+
+    return view_main(args.path, args.web)
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from importlib.resources import files
 
@@ -173,13 +207,20 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     lockstep, speedup = _clock_args(args)
     scenario = load_scenario(str(files("mission") / "demo.toml"))
     print(f"{scenario.name}: defender quadrotor vs ground intruder on two perimeter-sim processes")
-    result = run_sim_game(
-        scenario,
-        lockstep=lockstep,
-        speedup=speedup,
-        autopilot=args.autopilot,
-        log=(lambda _m: None) if args.quiet else (lambda m: print(m, flush=True)),
+    rec = _recorder(args, scenario)
+    result = _recorded(
+        rec,
+        lambda r: run_sim_game(
+            scenario,
+            lockstep=lockstep,
+            speedup=speedup,
+            autopilot=args.autopilot,
+            recorder=r,
+            log=(lambda _m: None) if args.quiet else (lambda m: print(m, flush=True)),
+        ),
     )
+    if args.rrd:
+        print(f"recording written to {args.rrd} (open it with: perimeter-mav view {args.rrd})")
     return _finish(args, result)
 
 
@@ -213,16 +254,33 @@ def _cmd_play(args: argparse.Namespace) -> int:
         )
         print(f"  first-order prediction: {first_order_reference(scenario)}")
         return 0
-    result = play_on_links(
-        scenario,
-        args.defender,
-        args.intruder,
-        lockstep=args.lockstep,
-        center=center,
-        signing_key=args.signing_key,
-        log=(lambda _m: None) if args.quiet else (lambda m: print(m, flush=True)),
+    rec = _recorder(args, scenario)
+    result = _recorded(
+        rec,
+        lambda r: play_on_links(
+            scenario,
+            args.defender,
+            args.intruder,
+            lockstep=args.lockstep,
+            center=center,
+            signing_key=args.signing_key,
+            recorder=r,
+            log=(lambda _m: None) if args.quiet else (lambda m: print(m, flush=True)),
+        ),
     )
+    if args.rrd:
+        print(f"recording written to {args.rrd}")
     return _finish(args, result)
+
+
+def _rerun_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rrd", metavar="PATH", help="save a Rerun recording (.rrd)")
+    p.add_argument(
+        "--rerun",
+        choices=["spawn", "connect", "serve"],
+        help="live view: spawn the native viewer, connect to a running one, or serve the web viewer on 127.0.0.1",
+    )
+    p.add_argument("--rerun-url", metavar="URL", help="with --rerun connect: the viewer's gRPC URL")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -252,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
         allow_abbrev=False,
     )
     demo.add_argument("--json", metavar="PATH", help="write the result JSON here")
-    demo.add_argument("--rrd", metavar="PATH", help="save a Rerun recording (not available yet)")
+    _rerun_flags(demo)
     clock = demo.add_mutually_exclusive_group()
     clock.add_argument("--speedup", type=_finite, help="realtime simulation, sped up X times")
     clock.add_argument("--lockstep", action="store_true", help="deterministic lockstep (the default)")
@@ -274,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--intruder", required=True, metavar="URL", help="e.g. udpin:127.0.0.1:14541")
     play.add_argument("--center", metavar="LAT,LON,ALT_M", help="hemisphere centre (default: the scenario's)")
     play.add_argument("--json", metavar="PATH", help="write the result JSON here")
-    play.add_argument("--rrd", metavar="PATH", help="save a Rerun recording (not available yet)")
+    _rerun_flags(play)
     play.add_argument(
         "--lockstep", action="store_true", help="drive perimeter-sim vehicles started with --lockstep"
     )
@@ -284,6 +342,13 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--dry-run", action="store_true", help="print the plan; arm nothing")
     play.add_argument("--quiet", action="store_true", help="only the outcome")
     play.set_defaults(func=_cmd_play)
+
+    view = sub.add_parser("view", help="open a saved Rerun recording", allow_abbrev=False)
+    view.add_argument("path", help="the .rrd file")
+    view.add_argument(
+        "--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print its URL"
+    )
+    view.set_defaults(func=_cmd_view)
 
     from mission.experiments import build_experiment_parser
 

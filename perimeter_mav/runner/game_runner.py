@@ -134,6 +134,7 @@ class GameRunner:
         # COM_OF_LOSS_T without them, ArduPilot's velocity targets time out).
         self._stream: dict[str, FloatArray] = {}
         self._advance_in_flight = False
+        self._telemetry_hz = 50.0
         self._restore: list[tuple[_Agent, str, float]] = []
         self._sel = selectors.DefaultSelector()
         for link in (defender, intruder):
@@ -195,10 +196,24 @@ class GameRunner:
             else:
                 self._collect_acks()
         else:
+            # Realtime: the vehicles own the clock (possibly sped up); a tick is due when the defender's
+            # own time has advanced one loop period. Without fresh telemetry, fall back to wall time.
+            link = self.d.link
+            start_vehicle_t = link.local.t_vehicle_s if link.local is not None else None
             end = time.monotonic() + self.s.dt_s
-            while (left := end - time.monotonic()) > 0:
-                self._wait_any(min(left, 0.005))
-            self.sim_time_s += self.s.dt_s
+            while True:
+                now_t = link.local.t_vehicle_s if link.local is not None else None
+                if start_vehicle_t is not None and now_t is not None:
+                    # within half a telemetry sample of one loop period: ticks average the loop rate
+                    if now_t - start_vehicle_t >= self.s.dt_s - 0.5 / self._telemetry_hz:
+                        self.sim_time_s += now_t - start_vehicle_t
+                        break
+                elif time.monotonic() >= end:
+                    self.sim_time_s += self.s.dt_s
+                    break
+                if time.monotonic() > end + link.link_timeout_s:
+                    break  # check_alive below names the silent vehicle
+                self._wait_any(0.005)
         for role, pos in self._stream.items():
             self.send_setpoint(self.d if role == "defender" else self.a, pos)
         now = time.monotonic()
@@ -255,6 +270,7 @@ class GameRunner:
         # Lockstep: positions at the loop rate, aligned with the end of each advance; realtime: faster than
         # the loop so that a fresh state is always near.
         rate = self.s.loop_rate_hz if self.lockstep else max(self.s.loop_rate_hz * 2.0, 50.0)
+        self._telemetry_hz = rate
         for agent in (self.d, self.a):
             link = agent.link
             pump = self.step if self.lockstep else None
@@ -440,6 +456,8 @@ class GameRunner:
                 self.stats.wall_end_s = time.monotonic()
                 self.stats.t_game_s = t
                 rec["defender_base"] = base_record
+                winner = {"breach": "intruder", "capture": "defender", "defender_base": "defender"}.get(hit)
+                self._event(f"terminal event: {hit} at t = {rec['t_s']:.2f} s ({winner or 'no'} winner)")
                 return rec
             # --- decide and command
             t_sent, dcmd, acmd, d_pos, a_pos = self.decide_and_send(t, pd, pa)
