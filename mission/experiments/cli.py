@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import os
 import signal
@@ -191,6 +192,8 @@ def experiment_main(
     workers: int,
     out_dir: str,
     rrd: bool,
+    fdm: str = "native",
+    wind: str = "",
 ) -> int:
     """Run experiment ``which`` ("scale" or "compare") on ``model`` ("point" or "sim"); 0 if complete.
 
@@ -216,20 +219,21 @@ def experiment_main(
         print(f"perimeter-mav experiment: --workers {workers}: must be >= 1", file=sys.stderr)
         return 2
     note = ""
-    if rrd:
-        import perimeter_mav.telemetry as telemetry
-
-        if hasattr(telemetry, "make_recorder"):
-            note = (
-                "--rrd: Rerun recording is offered by perimeter_mav.telemetry but not wired into sweeps yet."
-            )
-        else:
-            note = (
-                "--rrd: Rerun recording is not available yet (perimeter_mav.telemetry has no make_recorder)."
-            )
+    if model == "point" and (rrd or fdm != "native" or wind):
+        note = "--rrd, --fdm and --wind apply to --model sim (the first-order game has no vehicles)"
         print(note)
+    if wind:
+        from sim.wind import WindError, parse_wind
+
+        try:
+            parse_wind(wind)
+        except WindError as exc:
+            print(f"perimeter-mav experiment: --wind: {exc}", file=sys.stderr)
+            return 2
     n_trials = trials if trials is not None else DEFAULT_TRIALS[(which, model)]
     specs = _specs(which, model, n_trials, radii)
+    if model == "sim":
+        specs = [dataclasses.replace(sp, fdm=fdm, wind=wind, rrd=rrd) for sp in specs]
     store = ResultStore(out_dir, which, model)
     t0 = time.monotonic()
     ok, failed, interrupted = run_specs(specs, store, workers=workers, desc=f"{which} ({model})")
@@ -264,6 +268,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         workers=args.workers,
         out_dir=out,
         rrd=args.rrd,
+        fdm=args.fdm,
+        wind=args.wind or "",
     )
 
 
@@ -307,6 +313,14 @@ def build_experiment_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=None,
         help="output directory (default results/experiments/WHICH-MODEL)",
     )
-    p.add_argument("--rrd", action="store_true", help="record the runs with Rerun (when telemetry offers it)")
+    p.add_argument(
+        "--rrd", action="store_true", help="sim: save a Rerun recording of every run under OUT/rrd/"
+    )
+    p.add_argument(
+        "--fdm", choices=["native", "jsbsim"], default="native", help="sim: the defender's flight dynamics"
+    )
+    p.add_argument(
+        "--wind", metavar="SPEC", help="sim: wind for both vehicles, e.g. 'steady=3,0,0;turb=light;seed=7'"
+    )
     p.set_defaults(func=_cmd_experiment)
     return p

@@ -24,6 +24,7 @@ from perimeter_mav.game.pointgame import PointGameConfig, l_s_over_R, play_point
 from perimeter_mav.runner.game_runner import scenario_dict
 from perimeter_mav.runner.scenario import Scenario, load_scenario, validate
 from perimeter_mav.strategy import GameParams, make_strategy
+from perimeter_mav.telemetry import TeeRecorder, record_result
 
 # terminal reading of the comparative study -> (scenario game.terminal, game.l_s_event)
 READINGS: dict[str, tuple[str, str]] = {
@@ -51,13 +52,19 @@ class RunSpec:
     reading: str = "outcome"  # compare: "defender_base" | "capture"; scale: "outcome"
     record_traj: bool = False
     vary: bool = False  # sim: seeded variation on
+    fdm: str = "native"  # sim: the defender's flight-dynamics backend ("native" | "jsbsim")
+    wind: str = ""  # sim: perimeter-sim --wind spec ("" = calm)
+    rrd: bool = False  # sim: save a Rerun recording of the run under OUT/rrd/
 
     @property
     def key(self) -> str:
         """The resume key: a rerun skips every key already in the results."""
+        world = ("" if self.fdm == "native" else f"|fdm={self.fdm}") + (
+            f"|wind={self.wind}" if self.wind else ""
+        )
         if self.experiment == "scale":
-            return f"scale|{self.model}|R={self.R_m:g}|trial={self.trial}"
-        return f"compare|{self.model}|{self.config}|{self.strategy}|{self.reading}|trial={self.trial}"
+            return f"scale|{self.model}|R={self.R_m:g}|trial={self.trial}{world}"
+        return f"compare|{self.model}|{self.config}|{self.strategy}|{self.reading}|trial={self.trial}{world}"
 
 
 def base_scenario(experiment: str) -> Scenario:
@@ -209,7 +216,30 @@ def execute(spec: RunSpec, out_dir: str) -> dict[str, Any]:
             fo_run, _ = play_point(sv, record=False)  # first-order game of the varied scenario
             row.update({f"fo_{k}": val for k, val in fo_run.items()})
             rec = TrajectoryRecorder() if spec.record_traj else None
-            result = run_sim_varied(sv, v, recorder=rec)
+            recorders: list[Any] = [] if rec is None else [rec]
+            if spec.rrd:
+                from perimeter_mav.telemetry import make_recorder
+
+                rrd_dir = Path(out_dir) / "rrd"
+                rrd_dir.mkdir(parents=True, exist_ok=True)
+                recorders.append(
+                    make_recorder(
+                        rrd_path=str(rrd_dir / f"{traj_name(spec.key)}.rrd"),
+                        rerun=None,
+                        rerun_url=None,
+                        nu=sv.nu,
+                        defender_speed_mps=sv.defender_speed_mps,
+                    )
+                )
+            fan = TeeRecorder(*recorders) if recorders else None
+            try:
+                result = run_sim_varied(sv, v, recorder=fan, fdm=spec.fdm, wind=spec.wind)
+                if fan is not None:
+                    record_result(fan, result)
+            finally:
+                if fan is not None:
+                    fan.close()
+            row["fdm"], row["wind"] = spec.fdm, spec.wind
             for k in ("winner", "terminal_event", "t_final_s", "l_d_over_R", "l_s_over_R"):
                 row[k] = result.get(k)
             base = result.get("defender_base")

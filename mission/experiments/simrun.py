@@ -208,6 +208,8 @@ def run_sim_varied(
     recorder: Any = None,
     log: Callable[[str], None] = lambda _m: None,
     fast_start: bool = True,
+    fdm: str = "native",
+    wind: str = "",
 ) -> dict[str, Any]:
     """Play ``s`` (already varied by :func:`apply_variation`) on two lockstep sims; returns the result."""
     d_home, a_home = sim_homes(s)
@@ -219,6 +221,10 @@ def run_sim_varied(
         if fast_start:
             for p in FAST_START_PARAMS:
                 d_extra.append(f"--param={p}")
+        if fdm != "native":
+            d_extra.append(f"--fdm={fdm}")  # the rover has one model only
+        wind_args = [f"--wind={wind}"] if wind else []
+        d_extra.extend(wind_args)
         common = ["--autopilot", "ardupilot", "--lockstep"]
         d_args = [
             "--vehicle",
@@ -233,6 +239,7 @@ def run_sim_varied(
         ]
         a_args = ["--vehicle", "rover", "--instance", "1", "--sysid", "2", f"--home={a_home}", *common]
         a_args.append(f"--seed={v.seed}")
+        a_args.extend(wind_args)
         with sim_pair(d_args, a_args) as (dp, ap):
             d = NoisyVehicleLink(dp.url, name="defender", noise_sigma_m=v.noise_sigma_m, seed=2 * v.seed + 1)
             try:
@@ -248,5 +255,5 @@ def run_sim_varied(
             finally:
                 d.close()
                 a.close()
-    result["sim_args"] = {"defender": d_extra, "intruder": [f"--seed={v.seed}"]}
+    result["sim_args"] = {"defender": d_extra, "intruder": [f"--seed={v.seed}", *wind_args]}
     return result

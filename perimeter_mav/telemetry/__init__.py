@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from perimeter_mav.telemetry.base import NullRecorder, Recorder
+from perimeter_mav.telemetry.base import NullRecorder, Recorder, TeeRecorder
 from perimeter_mav.telemetry.factory import RERUN_MODES, RERUN_PIN, make_recorder
 from perimeter_mav.telemetry.viewer import RecorderError, has_display, view_main
 
@@ -18,6 +18,7 @@ __all__ = [
     "NullRecorder",
     "Recorder",
     "RecorderError",
+    "TeeRecorder",
     "has_display",
     "make_recorder",
     "record_result",

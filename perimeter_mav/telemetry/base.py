@@ -35,3 +35,43 @@ class NullRecorder:
 
     def close(self) -> None:
         """Nothing."""
+
+
+class TeeRecorder:
+    """Hands every call to several recorders (e.g. a trajectory collector and a Rerun file)."""
+
+    def __init__(self, *recorders: Recorder) -> None:
+        self.recorders = recorders
+
+    def scene(self, *, R_m: float, fence_radius_m: float, fence_altitude_m: float) -> None:
+        """To each recorder."""
+        for r in self.recorders:
+            r.scene(R_m=R_m, fence_radius_m=fence_radius_m, fence_altitude_m=fence_altitude_m)
+
+    def tick(self, t_s: float, tick: int, data: dict[str, Any]) -> None:
+        """To each recorder."""
+        for r in self.recorders:
+            r.tick(t_s, tick, data)
+
+    def event(self, t_s: float, text: str) -> None:
+        """To each recorder."""
+        for r in self.recorders:
+            r.event(t_s, text)
+
+    def finish(self, result: dict[str, Any]) -> None:
+        """To each recorder that takes the result."""
+        for r in self.recorders:
+            finish = getattr(r, "finish", None)
+            if callable(finish):
+                finish(result)
+
+    def close(self) -> None:
+        """Close each recorder, even if one fails."""
+        errors = []
+        for r in self.recorders:
+            try:
+                r.close()
+            except Exception as exc:  # closing the others must still happen
+                errors.append(exc)
+        if errors:
+            raise errors[0]
