@@ -49,10 +49,13 @@ def test_compare_sim_one_configuration(tmp_path: Path) -> None:
     rows = store.rows()
     for r in rows:
         assert r["winner"] == "defender" and r["l_s_over_R"] is not None
-        if r["strategy"] == "baseline":
-            assert abs(r["l_s_over_R"] - r["fo_l_s_over_R"]) <= 0.15
-        else:
-            # known discrepancy (docs/experiments.md): the optimal defender's final approach to its fixed
-            # breaching point is slow in the sim (base reached ~6 s late at C3), so l_s is far below first order
-            assert r["l_s_over_R"] < r["fo_l_s_over_R"]
+        # l_s is the distance between the agents when the defender reaches the base: a lag of dt in the
+        # defender's arrival moves the (slower, 0.6 m/s) intruder by up to 0.6 dt. Both strategies' arrivals
+        # are within ~1 s of first order in the sim (start-up of the quad's velocity loop), so within
+        # 0.6 m / R + the intruder's own start-up: 0.15 at R = 10.
+        assert abs(r["l_s_over_R"] - r["fo_l_s_over_R"]) <= 0.15, (
+            r["strategy"],
+            r["l_s_over_R"],
+            r["fo_l_s_over_R"],
+        )
     assert (out / "ls_over_R_bars.png").exists() and (out / "summary.csv").exists()
