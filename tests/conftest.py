@@ -134,6 +134,9 @@ class LockstepLink:
 
         self.mav_mod = mav
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # a long advance arrives as one burst (about 70 datagrams per sim second at default rates):
+        # a large receive buffer keeps a busy machine from dropping the tail, ACK included
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(10.0)
         self.addr = ("127.0.0.1", port)
