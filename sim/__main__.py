@@ -126,7 +126,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", help="require MAVLink 2 signing with this key (hex-64 or passphrase)")
     p.add_argument("--airframe", help="airframe TOML name or path (default per vehicle kind)")
     p.add_argument("--physics-hz", type=_positive, default=1000.0, help="physics rate in Hz (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="model seed (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="model seed (default 0; also the turbulence seed)")
+    p.add_argument(
+        "--fdm", choices=("native", "jsbsim"), default="native", help="quad flight dynamics (default native)"
+    )
+    p.add_argument(
+        "--wind", metavar="SPEC", help="wind, e.g. 'steady=3,0,0;turb=light' (docs/jsbsim-and-wind.md)"
+    )
     p.add_argument("--stand-in-model", action="store_true", help=argparse.SUPPRESS)
     return p
 
@@ -140,10 +146,19 @@ def _make_model(args: argparse.Namespace) -> object:
         from sim.models import make_vehicle
     except ImportError as exc:  # pragma: no cover - depends on the tree
         raise CliError(f"the physics model sim.models is not available ({exc})") from exc
+    wind = None
+    if args.wind is not None:
+        from sim.wind import parse_wind
+
+        try:
+            wind = parse_wind(args.wind, default_seed=args.seed)
+        except ValueError as exc:
+            raise CliError(f"--wind: {exc}") from exc
+    common = {"airframe": args.airframe, "physics_hz": args.physics_hz, "seed": args.seed}
     try:
-        model = make_vehicle(args.vehicle, airframe=args.airframe, physics_hz=args.physics_hz, seed=args.seed)
+        model = make_vehicle(args.vehicle, fdm=args.fdm, wind=wind, **common)
         # compile/load the jitted step on a throwaway instance so the first tick after "ready" is fast
-        warm = make_vehicle(args.vehicle, airframe=args.airframe, physics_hz=args.physics_hz, seed=args.seed)
+        warm = make_vehicle(args.vehicle, **common)
         warm.step(warm.physics_dt_s)
     except (KeyError, ValueError, OSError) as exc:
         raise CliError(f"cannot build the {args.vehicle} model: {exc}") from exc

@@ -413,3 +413,16 @@ def test_set_mode_message_command_int_and_streams_content(ardupilot):
     assert 14000 < sum(bat.voltages[:4]) < 17000 and 0 < bat.battery_remaining <= 100
     pt = last(msgs, "POSITION_TARGET_LOCAL_NED")
     assert abs(pt.z + 3.0) < 1e-3 and not pt.type_mask & 0b111
+
+
+@pytest.mark.parametrize("fdm", ["native", "jsbsim"])
+def test_fdm_and_wind_options_fly(start_sim, lockstep_link, fdm):
+    if fdm == "jsbsim":
+        pytest.importorskip("jsbsim")
+    sp = start_sim("--lockstep", "--fdm", fdm, "--wind", "steady=3,0,0;seed=3")
+    link = lockstep_link(sp.port)
+    ap_takeoff(link, 5.0)
+    link.send(target_local(5, 5, -5))
+    msgs = link.advance(8.0)
+    lp = last(msgs, "LOCAL_POSITION_NED")
+    assert math.hypot(lp.x - 5, lp.y - 5) < 0.5 and abs(lp.z + 5) < 0.3
