@@ -415,14 +415,19 @@ def build_stack(
     lockstep: bool = False,
     params: dict[str, float] | None = None,
     sysid: int | None = None,
+    ready_after_s: float = 1.0,
 ) -> VehicleProtocol:
-    """Wire a vehicle model into an autopilot flavour and its MAVLink protocol (no sockets)."""
+    """Wire a vehicle model into an autopilot flavour and its MAVLink protocol (no sockets).
+
+    ``ready_after_s``: sim time until the simulated EKF passes the pre-arm check (arming before it is
+    refused, as on the real stacks); benches that arm at t = 0 pass 0.
+    """
     from sim.autopilot.ardupilot import ArduPilotFlavour
     from sim.autopilot.px4 import PX4Flavour
 
     kind = model.kind  # type: ignore[attr-defined]
     flavour = ArduPilotFlavour(kind) if autopilot == "ardupilot" else PX4Flavour(kind)
-    ap = Autopilot(flavour, model)  # type: ignore[arg-type]
+    ap = Autopilot(flavour, model, ready_after_s=ready_after_s)  # type: ignore[arg-type]
     if sysid is not None:
         ap.set_param(flavour.sysid_param, sysid)
     for name, value in (params or {}).items():
