@@ -217,6 +217,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             autopilot=args.autopilot,
             recorder=r,
             log=(lambda _m: None) if args.quiet else (lambda m: print(m, flush=True)),
+            defender_args=(f"--fdm={args.fdm}",),
+            extra_sim_args=(f"--wind={args.wind}",) if args.wind else (),
         ),
     )
     if args.rrd:
@@ -316,6 +318,12 @@ def build_parser() -> argparse.ArgumentParser:
     clock.add_argument("--lockstep", action="store_true", help="deterministic lockstep (the default)")
     demo.add_argument(
         "--autopilot", choices=["ardupilot", "px4"], default="ardupilot", help="autopilot flavour"
+    )
+    demo.add_argument(
+        "--fdm", choices=["native", "jsbsim"], default="native", help="the defender's flight dynamics"
+    )
+    demo.add_argument(
+        "--wind", metavar="SPEC", help="wind for both vehicles, e.g. 'steady=3,0,0;turb=light;seed=7'"
     )
     demo.add_argument("--quiet", action="store_true", help="only the outcome")
     demo.set_defaults(func=_cmd_demo)

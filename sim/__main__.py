@@ -247,7 +247,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(
         f"perimeter-sim ready: {args.vehicle} {args.autopilot} sysid={server.protocol.sysid} "
         f"udp={host}:{port} out={outs} clock={server.clock.describe()} "
-        f"signing={'on' if server.config.signing_key else 'off'}",
+        f"signing={'on' if server.config.signing_key else 'off'} fdm={args.fdm}",
         flush=True,
     )
     try:

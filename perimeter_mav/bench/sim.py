@@ -14,6 +14,8 @@ from __future__ import annotations
 import statistics
 import time
 
+import numpy as np
+
 from perimeter_mav.geo import GeoOrigin
 from perimeter_mav.mavwire import mavlink2 as M
 
@@ -24,7 +26,9 @@ def _vehicle_rtf(kind: str, sim_s: float, repeats: int) -> float:
 
     def once(duration_s: float) -> float:
         model = make_vehicle(kind, physics_hz=1000.0)
-        proto = build_stack(model, autopilot="ardupilot", home=GeoOrigin(-35.363261, 149.165230, 584.0))
+        proto = build_stack(
+            model, autopilot="ardupilot", home=GeoOrigin(-35.363261, 149.165230, 584.0), ready_after_s=0.0
+        )
         enc = TelemetryEncoder(proto)
         guided = 4 if kind == "quad" else 15
         for msg in (
@@ -66,6 +70,9 @@ def _vehicle_rtf(kind: str, sim_s: float, repeats: int) -> float:
                 n_bytes += len(frame)
         wall = time.perf_counter() - t0
         assert n_bytes > 0
+        moved = float(np.linalg.norm(ap.state.pos_ned_m[:2]))
+        if duration_s >= 10.0 and moved < 5.0:
+            raise RuntimeError(f"bench sim: the {kind} did not fly the manoeuvre (moved {moved:.2f} m)")
         return duration_s / wall
 
     once(1.0)  # warm-up: JIT compilation or cache load

@@ -84,8 +84,14 @@ def run_sim_game(
     recorder: Recorder | None = None,
     log: Callable[[str], None] = print,
     extra_sim_args: tuple[str, ...] = (),
+    defender_args: tuple[str, ...] = (),
+    intruder_args: tuple[str, ...] = (),
 ) -> dict[str, Any]:
-    """Start two perimeter-sim processes, play the scenario on them, stop them."""
+    """Start two perimeter-sim processes, play the scenario on them, stop them.
+
+    ``extra_sim_args`` go to both vehicles, ``defender_args`` / ``intruder_args`` to one (e.g.
+    ``("--fdm=jsbsim",)`` for the defender: the rover has one model only).
+    """
     d_home, a_home = sim_homes(s)
     clock = ["--lockstep"] if lockstep else ["--speedup", f"{speedup:g}"]
     intruder_vehicle = "rover" if s.intruder_vehicle == "rover" else "quad"
@@ -101,6 +107,7 @@ def run_sim_game(
         f"--home={d_home}",
         *clock,
         *extra_sim_args,
+        *defender_args,
     ]
     a_args = [
         "--vehicle",
@@ -114,6 +121,7 @@ def run_sim_game(
         f"--home={a_home}",
         *clock,
         *extra_sim_args,
+        *intruder_args,
     ]
     with sim_pair(d_args, a_args) as (dp, ap):
         log(
@@ -121,4 +129,5 @@ def run_sim_game(
         )
         result = play_on_links(s, dp.url, ap.url, lockstep=lockstep, recorder=recorder, log=log)
         result["autopilot"] = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
+        result["vehicles"] = {"defender": dp.ready_line, "intruder": ap.ready_line}
         return result

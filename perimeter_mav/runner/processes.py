@@ -32,6 +32,7 @@ class SimProcess:
     proc: subprocess.Popen[str]
     host: str
     port: int
+    ready_line: str = ""
 
     @property
     def url(self) -> str:
@@ -74,7 +75,7 @@ def start_sim(name: str, args: Sequence[str], *, timeout_s: float = 60.0) -> Sim
                 line = proc.stdout.readline()
                 m = _READY.search(line)
                 if m:
-                    return SimProcess(name, proc, m["host"], int(m["port"]))
+                    return SimProcess(name, proc, m["host"], int(m["port"]), line.strip())
         raise SimStartError(f"{name}: perimeter-sim printed no ready line within {timeout_s:g} s")
     except BaseException:
         SimProcess(name, proc, "", 0).stop()
