@@ -38,6 +38,7 @@ from perimeter_mav.telemetry.base import NullRecorder, Recorder
 FloatArray = NDArray[np.float64]
 
 
+LOCKSTEP_SPIN_S = 0.002  # lockstep: busy-poll this long for the fresh states before blocking in select
 LOCKSTEP_TIMEOUT_S = 5.0  # a lockstep vehicle that does not answer an advance within this is lost
 RADIAL_GAIN_PER_S = 1.0  # velocity mode: m/s of correction per metre off the hemisphere / flight level
 
@@ -135,6 +136,7 @@ class GameRunner:
         self._stream: dict[str, FloatArray] = {}
         self._advance_in_flight = False
         self._telemetry_hz = 50.0
+        self.spin_s = LOCKSTEP_SPIN_S
         self._restore: list[tuple[_Agent, str, float]] = []
         self._sel = selectors.DefaultSelector()
         for link in (defender, intruder):
@@ -187,12 +189,16 @@ class GameRunner:
                         for lk, t in zip(links, t_end, strict=True)
                     )
 
+                spin_until = time.monotonic() + self.spin_s
                 while not fresh():
                     if all(lk.advance_done() for lk in links):
                         break  # the period's telemetry is all in (stream not aligned): use the latest
-                    if time.monotonic() > deadline:
+                    now = time.monotonic()
+                    if now > deadline:
                         raise LinkLostError("no positions after the lockstep advance within 5 s")
-                    self._wait_any(0.05, until_position=True)
+                    # Poll without sleeping for a moment (a process woken from select decides on cold
+                    # caches), then block.
+                    self._wait_any(0.0 if now < spin_until else 0.05, until_position=True)
             else:
                 self._collect_acks()
         else:
@@ -510,9 +516,8 @@ class GameRunner:
             # Velocity setpoints at the players' speeds toward their segment ends, plus a proportional
             # pull back onto the hemisphere (defender) or the ground / flight level (intruder): the
             # speed is the scenario's, whatever the vehicle's position-controller gains.
-            d_vel = dcmd.vel_g_mps + RADIAL_GAIN_PER_S * (R - float(np.linalg.norm(pd))) * pd / max(
-                float(np.linalg.norm(pd)), 1e-9
-            )
+            rho = max(math.sqrt(float(pd[0] * pd[0] + pd[1] * pd[1] + pd[2] * pd[2])), 1e-9)
+            d_vel = dcmd.vel_g_mps + (RADIAL_GAIN_PER_S * (R - rho) / rho) * pd
             a_vel = acmd.vel_g_mps.copy()
             a_vel[2] = RADIAL_GAIN_PER_S * (a_pos[2] - float(pa[2])) if self.a.is_air else 0.0
             self._check_fence("defender", d_pos)
