@@ -15,9 +15,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from perimeter_mav.geo import GeoError, GeoOrigin
+from perimeter_mav.mavwire import SigningKeyError, signing_key_from_text
 from sim.autopilot.params import ParamError
 from sim.clock import LockstepClock, RealtimeClock
-from sim.mavlink_io import ServerConfig, SigningKeyError, VehicleServer, build_stack, signing_key_from_text
+from sim.mavlink_io import ServerConfig, VehicleServer, build_stack
 
 DEFAULT_HOME = (-35.363261, 149.165230, 584.0, 353.0)  # ArduPilot SITL's CMAC field, heading 353 deg
 BASE_PORT = 14560

@@ -12,7 +12,6 @@ due; lockstep ticks run only on a MAV_CMD_USER_1 advance request, after which th
 
 from __future__ import annotations
 
-import hashlib
 import math
 import selectors
 import signal
@@ -25,6 +24,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from perimeter_mav.geo import GeoOrigin
+from perimeter_mav.mavwire import SIGNING_EPOCH_UNIX_S
 from sim.autopilot.core import Autopilot
 from sim.autopilot.flavour import MAV_RESULT_ACCEPTED, MAV_RESULT_FAILED, MAV_SEVERITY_WARNING
 from sim.autopilot.protocol import (
@@ -38,29 +38,9 @@ from sim.clock import LockstepClock, RealtimeClock
 from sim.vehicle import VehicleState
 
 Address = tuple[str, int]
-SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01, the MAVLink signing timestamp epoch
 MAX_PEERS = 32
 MAX_CATCHUP_TICKS = 50
 RCVBUF_BYTES = 1 << 20
-
-
-class SigningKeyError(ValueError):
-    """A signing key that is neither 64 hex characters nor a non-empty passphrase."""
-
-
-def signing_key_from_text(text: str) -> bytes:
-    """32-byte MAVLink 2 secret key: 64 hex characters as-is, anything else hashed with SHA-256.
-
-    The SHA-256 of the passphrase is what MAVProxy's ``signing setup PASSPHRASE`` uses.
-    """
-    if not text:
-        raise SigningKeyError("signing key must not be empty")
-    if len(text) == 64:
-        try:
-            return bytes.fromhex(text)
-        except ValueError:
-            pass
-    return hashlib.sha256(text.encode("utf-8")).digest()
 
 
 def _signing_state(key: bytes | None) -> mav.MAVLinkSigning:

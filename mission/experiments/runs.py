@@ -20,10 +20,9 @@ from typing import Any
 import numpy as np
 
 from perimeter_mav.game.breaching import solve
-from perimeter_mav.game.pointgame import PointGameConfig, l_s_over_R, play_point_game
-from perimeter_mav.runner.game_runner import scenario_dict
+from perimeter_mav.game.pointgame import l_s_over_R
+from perimeter_mav.runner.game_runner import first_order_game, scenario_dict
 from perimeter_mav.runner.scenario import Scenario, load_scenario, validate
-from perimeter_mav.strategy import GameParams, make_strategy
 from perimeter_mav.telemetry import TeeRecorder, record_result
 
 # terminal reading of the comparative study -> (scenario game.terminal, game.l_s_event)
@@ -101,33 +100,7 @@ def theory_l_d_over_R(s: Scenario) -> float:
 
 def play_point(s: Scenario, *, record: bool) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
     """The first-order game of a scenario (exactly the runner's first-order reference, with trajectories)."""
-    cfg = PointGameConfig(
-        R=s.R_m,
-        psi0=s.psi0_rad,
-        phi0=s.phi0_rad,
-        r0=s.r0_m,
-        v_D=s.defender_speed_mps,
-        v_A=s.intruder_speed_mps,
-        nu=s.nu,
-        dt_s=min(s.dt_s, 0.05),
-        end_on_defender_base=s.terminal == "defender_base",
-        l_s_event=s.l_s_event,
-    )
-    params = GameParams(
-        R=s.R_m,
-        nu=s.nu,
-        dl=cfg.v_D * cfg.dt_s,
-        dl_prime=cfg.v_A * cfg.dt_s,
-        v_D=cfg.v_D,
-        v_A=cfg.v_A,
-        defender_step="arc",
-    )
-    res = play_point_game(
-        cfg,
-        make_strategy("defender", s.defender_strategy, params),
-        make_strategy("intruder", s.intruder_strategy, params),
-        record=record,
-    )
+    res = first_order_game(s, record=record)
     base = res.events.get("defender_base")
     out: dict[str, Any] = {
         "winner": res.winner,

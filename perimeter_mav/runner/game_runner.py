@@ -26,7 +26,13 @@ from numpy.typing import NDArray
 
 from perimeter_mav.game.breaching import warm_up
 from perimeter_mav.game.frames import relative_config
-from perimeter_mav.game.pointgame import PointGameConfig, l_d_over_R, l_s_over_R, play_point_game
+from perimeter_mav.game.pointgame import (
+    PointGameConfig,
+    PointGameResult,
+    l_d_over_R,
+    l_s_over_R,
+    play_point_game,
+)
 from perimeter_mav.geo import GeoOrigin
 from perimeter_mav.link.frames import GameFrameMap
 from perimeter_mav.link.vehicle_link import LinkError, LinkLostError, VehicleLink
@@ -645,8 +651,8 @@ def scenario_dict(s: Scenario) -> dict[str, Any]:
     return d
 
 
-def first_order_reference(s: Scenario) -> dict[str, Any]:
-    """The same game as point particles under perfect control (the theory the run is compared with)."""
+def first_order_game(s: Scenario, *, record: bool = False) -> PointGameResult:
+    """The scenario's game as point particles under perfect control, with the scenario's strategies."""
     cfg = PointGameConfig(
         R=s.R_m,
         psi0=s.psi0_rad,
@@ -668,12 +674,17 @@ def first_order_reference(s: Scenario) -> dict[str, Any]:
         v_A=cfg.v_A,
         defender_step="arc",
     )
-    res = play_point_game(
+    return play_point_game(
         cfg,
         make_strategy("defender", s.defender_strategy, params),
         make_strategy("intruder", s.intruder_strategy, params),
-        record=False,
+        record=record,
     )
+
+
+def first_order_reference(s: Scenario) -> dict[str, Any]:
+    """The same game as point particles under perfect control (the theory the run is compared with)."""
+    res = first_order_game(s)
     return {
         "winner": res.winner,
         "terminal_event": res.terminal_event,
