@@ -386,7 +386,8 @@ class RerunRecorder:
             (P_AGE, lambda r: [_scalar_column(r[:, _IX["age_ms"]])]),
             (P_COST, lambda r: [_scalar_column(r[:, _IX["cost_us"]])]),
         ]
-        self._sent = 0  # absolute index of the first tick not yet sent
+        self._sent = 0  # absolute index of the first tick not yet sent on every channel
+        self._sent_ch: dict[str, int] = {}  # per channel: a flush interrupted half-way (Ctrl-C) resumes there
         self.fast_send = _send_arrow_chunk is not None  # False: through rr.send_columns (same data)
         self._native = stream.to_native()
         self._log_static_styles()
@@ -700,12 +701,15 @@ class RerunRecorder:
         """Send every pending row of every per-tick entity (one ``send_columns`` each); trails when due."""
         end = self._base + self._n
         if self._sent < end:
-            rows = self._buf[self._sent - self._base : self._n]
-            indexes = _indexes(rows)
             for path, build in self._channels:
-                self._send(path, indexes, build(rows))
+                start = self._sent_ch.get(path, self._sent)
+                if start >= end:
+                    continue
+                rows = self._buf[start - self._base : self._n]
+                self._send(path, _indexes(rows), build(rows))
+                self._sent_ch[path] = end
             self._sent = end
-            self._flushed_t_s = float(rows[-1, 0])
+            self._flushed_t_s = float(self._buf[self._n - 1, 0])
         if self._n and (trails or self._flushed_t_s - self._trail_t_s >= self.trail_period_s):
             self._send_trails()
             self._trail_t_s = self._flushed_t_s

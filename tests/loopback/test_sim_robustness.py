@@ -77,7 +77,7 @@ def test_signing_required_and_signed_output(start_sim, lockstep_link):
 
 
 def test_key_from_hex():
-    from sim.mavlink_io import signing_key_from_text
+    from perimeter_mav.mavwire import signing_key_from_text
 
     hexkey = "ab" * 32
     assert signing_key_from_text(hexkey) == bytes.fromhex(hexkey)
