@@ -96,14 +96,8 @@ def solve_one(psi, phi, r, R, nu):  # type: ignore[no-untyped-def]
         hi = u_hi
         # With phi > 0 and nu <= 1, h < 0 at u_hi (tangent point: nu f_D < 1; antipode: -cos beta < 0),
         # so [0, u_hi] always brackets the sign change.
-        # Initial guess: one fixed-point pass of eqs. (1) and (4) from the planar (phi = 0) solution.
-        u0 = min(max(math.acos(nu / rr) - math.acos(nu), 0.0), u_hi)
-        th0 = psi + u0
-        s0 = math.sin(th0)
-        c0 = math.cos(th0)
-        cb = nu * cphi * s0 / math.sqrt(s0 * s0 + c0 * c0 * sphi * sphi)
-        cb = min(max(cb, -1.0), 1.0)
-        u = math.acos(cb / rr) - math.acos(cb)
+        # Initial guess: the planar (phi = 0) solution, clipped into the bracket.
+        u = min(max(math.acos(nu / rr) - math.acos(nu), 0.0), u_hi)
         if not (lo < u < hi):
             u = 0.5 * (lo + hi)
         # Bracketed Newton: the bracket [lo, hi] always holds the sign change of h; a step leaving it,
