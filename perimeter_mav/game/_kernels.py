@@ -180,7 +180,7 @@ def solve_many_parallel(psi, phi, r, R, nu, theta_out, beta_out, flag_out):  # t
 
 @njit(cache=True, fastmath=False)
 def solve_many(psi, phi, r, R, nu, theta_out, beta_out, flag_out):  # type: ignore[no-untyped-def]
-    """Vectorised :func:`solve_one` over 1-D arrays of equal length (``psi`` already wrapped)."""
+    """Vectorised :func:`solve_one` over 1-D arrays of equal length (``psi`` is wrapped here)."""
     for i in range(psi.shape[0]):
         t, b, f = solve_one(wrap(psi[i]), phi[i], r[i], R[i], nu[i])
         theta_out[i] = t
