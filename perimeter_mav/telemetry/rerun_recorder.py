@@ -27,9 +27,11 @@ from __future__ import annotations
 import atexit
 import contextlib
 import math
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -316,6 +318,26 @@ def ground_grid_m(half_m: float, spacing_m: float) -> list[FloatArray]:
     lines = [np.array([[x, -half_m, 0.0], [x, half_m, 0.0]]) for x in ticks]
     lines += [np.array([[-half_m, y, 0.0], [half_m, y, 0.0]]) for y in ticks]
     return lines
+
+
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Hold SIGINT (Ctrl-C) for the duration of the block, then raise KeyboardInterrupt if one came."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is not signal.default_int_handler:
+        yield  # someone else handles SIGINT: leave it alone
+        return
+    caught: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, _frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
 
 
 class RerunRecorder:
@@ -698,7 +720,15 @@ class RerunRecorder:
             self._buf = grown
 
     def _flush_all(self, *, trails: bool = False) -> None:
-        """Send every pending row of every per-tick entity (one ``send_columns`` each); trails when due."""
+        """Send every pending row of every per-tick entity (one ``send_columns`` each); trails when due.
+
+        A Ctrl-C arriving during the flush is held until the flush is complete, so a recording is never left
+        with a chunk sent twice or lost (the bookkeeping and the send are one step).
+        """
+        with _sigint_deferred():
+            self._flush_all_now(trails=trails)
+
+    def _flush_all_now(self, *, trails: bool) -> None:
         end = self._base + self._n
         if self._sent < end:
             for path, build in self._channels:
