@@ -408,6 +408,11 @@ class VehicleLink:
                     if result != M.MAV_RESULT_ACCEPTED:
                         raise CommandRefusedError(self.name, name, _enum_name("MAV_RESULT", result))
                     return ack
+        if self.age_s() > min(self.link_timeout_s, (retries + 1) * timeout_s):
+            raise LinkLostError(
+                f"{self.name}: vehicle silent for {self.age_s():.1f} s (link lost) on {self.endpoint}; "
+                f"no COMMAND_ACK for {name}"
+            )
         raise CommandTimeoutError(f"{self.name}: no COMMAND_ACK for {name} after {retries + 1} attempts")
 
     def set_param(
