@@ -67,7 +67,6 @@ from sim.dynamics.airframe import (
 )
 from sim.dynamics.quadrotor import (
     N_X,
-    P_KF,
     P_W_MIN,
     X_CHARGE,
     X_POS,
@@ -76,6 +75,7 @@ from sim.dynamics.quadrotor import (
     ground_contact,
     initial_state,
     quad_param_vector,
+    quad_vehicle_state,
     rk4_step,
 )
 from sim.dynamics.rover import (
@@ -361,27 +361,14 @@ class QuadModel:
     @property
     def state(self) -> VehicleState:
         """Ground-truth state at the current sim time (arrays are copies)."""
-        x = self._x
-        rot = x[X_ROTOR : X_ROTOR + 4]
-        extra = {
-            "thrust_n": float(self._p[P_KF] * np.dot(rot, rot)),
-            "rotor0_radps": float(rot[0]),
-            "rotor1_radps": float(rot[1]),
-            "rotor2_radps": float(rot[2]),
-            "rotor3_radps": float(rot[3]),
-            "battery_v": float(self._out[_O_BATT_V]),
-            "battery_used_mah": float(x[X_CHARGE] / 3.6),
-        }
-        return VehicleState(
-            t_s=self.t_s,
-            pos_ned_m=x[0:3].copy(),
-            vel_ned_mps=x[3:6].copy(),
-            acc_ned_mps2=self._out[_O_ACC : _O_ACC + 3].copy(),
-            quat_wxyz=x[6:10].copy(),
-            omega_frd_radps=x[10:13].copy(),
-            on_ground=bool(self._out[_O_GROUND] > 0.5),
+        return quad_vehicle_state(
+            self.t_s,
+            self._x,
+            self._p,
+            acc_ned_mps2=self._out[_O_ACC : _O_ACC + 3],
+            on_ground=self._out[_O_GROUND] > 0.5,
             armed=self._armed,
-            extra=extra,
+            battery_v=self._out[_O_BATT_V],
         )
 
     @property

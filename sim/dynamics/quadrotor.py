@@ -23,6 +23,7 @@ import numpy as np
 
 import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
 from sim.dynamics.airframe import GRAVITY_MPS2, QuadAirframe
+from sim.vehicle import VehicleState
 
 # ---- state vector layout (float64[N_X]) ----
 X_POS = 0  # pos_ned_m (3)
@@ -286,3 +287,41 @@ def battery_update(x: np.ndarray, p: np.ndarray, dt_s: float) -> float:
         current = power / v_oc if v_oc > 0.0 else 0.0
     x[X_CHARGE] += current * dt_s
     return v_oc - r * current
+
+
+def quad_vehicle_state(
+    t_s: float,
+    x: np.ndarray,
+    p: np.ndarray,
+    *,
+    acc_ned_mps2: np.ndarray,
+    on_ground: bool,
+    armed: bool,
+    battery_v: float,
+) -> VehicleState:
+    """The :class:`~sim.vehicle.VehicleState` of a quadrotor state vector ``x`` (copies; SI units).
+
+    One place for every quadrotor backend (native, JSBSim): ``extra`` carries the collective thrust (N), the
+    four rotor speeds (rad/s), the battery voltage (V) and the charge drawn (mAh).
+    """
+    rot = x[X_ROTOR : X_ROTOR + 4]
+    extra = {
+        "thrust_n": float(p[P_KF] * np.dot(rot, rot)),
+        "rotor0_radps": float(rot[0]),
+        "rotor1_radps": float(rot[1]),
+        "rotor2_radps": float(rot[2]),
+        "rotor3_radps": float(rot[3]),
+        "battery_v": float(battery_v),
+        "battery_used_mah": float(x[X_CHARGE] / 3.6),
+    }
+    return VehicleState(
+        t_s=t_s,
+        pos_ned_m=x[0:3].copy(),
+        vel_ned_mps=x[3:6].copy(),
+        acc_ned_mps2=np.array(acc_ned_mps2, dtype=np.float64),
+        quat_wxyz=x[6:10].copy(),
+        omega_frd_radps=x[10:13].copy(),
+        on_ground=bool(on_ground),
+        armed=armed,
+        extra=extra,
+    )

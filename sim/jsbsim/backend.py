@@ -64,6 +64,7 @@ from sim.dynamics.quadrotor import (
     battery_update,
     initial_state,
     quad_param_vector,
+    quad_vehicle_state,
 )
 from sim.jsbsim.frames import (
     M_PER_FT,
@@ -417,32 +418,21 @@ class JSBSimQuadModel:
     @property
     def state(self) -> VehicleState:
         """Ground-truth state at the current sim time (arrays are copies), as :class:`QuadModel` reports it."""
-        x = self._x
-        rot = x[X_ROTOR : X_ROTOR + 4]
-        extra = {
-            "thrust_n": float(self._p[P_KF] * np.dot(rot, rot)),
-            "rotor0_radps": float(rot[0]),
-            "rotor1_radps": float(rot[1]),
-            "rotor2_radps": float(rot[2]),
-            "rotor3_radps": float(rot[3]),
-            "battery_v": float(self._batt_v),
-            "battery_used_mah": float(x[X_CHARGE] / 3.6),
-        }
+        st = quad_vehicle_state(
+            self.t_s,
+            self._x,
+            self._p,
+            acc_ned_mps2=self._acc,
+            on_ground=self._on_ground,
+            armed=self._armed,
+            battery_v=self._batt_v,
+        )
+        extra = st.extra
         if self.wind is not None:  # JSBSim's total wind: steady + turbulence + cosine gust
             extra["wind_north_mps"] = float(self._total_wind_nodes[0].get_double_value() * M_PER_FT)
             extra["wind_east_mps"] = float(self._total_wind_nodes[1].get_double_value() * M_PER_FT)
             extra["wind_down_mps"] = float(self._total_wind_nodes[2].get_double_value() * M_PER_FT)
-        return VehicleState(
-            t_s=self.t_s,
-            pos_ned_m=x[0:3].copy(),
-            vel_ned_mps=x[3:6].copy(),
-            acc_ned_mps2=self._acc.copy(),
-            quat_wxyz=x[6:10].copy(),
-            omega_frd_radps=x[10:13].copy(),
-            on_ground=bool(self._on_ground),
-            armed=self._armed,
-            extra=extra,
-        )
+        return st
 
     def _control_tick(self) -> None:
         """One controller tick: shaper, land latch, SO(3) + mixer (the rule of ``sim.models.quad_run``)."""
