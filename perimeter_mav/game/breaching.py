@@ -50,11 +50,6 @@ class BreachingSolution:
     payoff_s: float  # tau_defender - tau_intruder (> 0: the intruder gets there first)
     dispersal: bool  # psi == 0 with two symmetric maxima; -theta is equally optimal
 
-    @property
-    def breaching_azimuth_offset_rad(self) -> float:
-        """Alias of ``theta_rad``: add the defender's absolute azimuth to get B's azimuth."""
-        return self.theta_rad
-
 
 def _check_finite(name: str, value: float) -> float:
     if not isinstance(value, (int, float)) or isinstance(value, bool):

@@ -35,12 +35,6 @@ def wrap_angle(angle_rad: float) -> float:
     return math.pi if wrapped == -math.pi else wrapped
 
 
-def wrap_angle_array(angle_rad: FloatArray) -> FloatArray:
-    """Wrap angles element-wise to ``(-pi, pi]``."""
-    wrapped: FloatArray = np.remainder(angle_rad + math.pi, TWO_PI) - math.pi
-    return np.where(wrapped == -math.pi, math.pi, wrapped)
-
-
 def spherical_to_cartesian(psi_rad: float, phi_rad: float, rho_m: float) -> FloatArray:
     """Game-frame position ``[x, y, z]`` (m) of the point ``[psi, phi, rho]``."""
     cos_phi = math.cos(phi_rad)
