@@ -47,6 +47,15 @@ IGNORE_YAW = 1 << 10
 IGNORE_YAW_RATE = 1 << 11
 
 
+# ArduPilot's stream groups (REQUEST_DATA_STREAM) for the messages a game needs
+_DATA_STREAM_OF = {
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: M.MAV_DATA_STREAM_POSITION,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: M.MAV_DATA_STREAM_POSITION,
+    M.MAVLINK_MSG_ID_ATTITUDE: M.MAV_DATA_STREAM_EXTRA1,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: M.MAV_DATA_STREAM_EXTRA1,
+}
+
+
 class LinkError(RuntimeError):
     """Base of the link's typed errors; names the vehicle."""
 
@@ -456,22 +465,35 @@ class VehicleLink:
                 return self.params[name]
         raise CommandTimeoutError(f"{self.name}: no PARAM_VALUE for {name}")
 
-    def request_interval(self, message_id: int, rate_hz: float) -> None:
-        """SET_MESSAGE_INTERVAL (ArduPilot falls back to REQUEST_DATA_STREAM if refused)."""
+    def request_interval(
+        self,
+        message_id: int,
+        rate_hz: float,
+        *,
+        required: bool = True,
+        pump: Callable[[], None] | None = None,
+    ) -> None:
+        """SET_MESSAGE_INTERVAL for one message (``rate_hz <= 0`` stops it).
+
+        Refused or unanswered: an optional request (``required=False``, a rate that is merely nicer to have)
+        is dropped; a required one falls back on ArduPilot to REQUEST_DATA_STREAM for the stream group that
+        carries the message (position, attitude), and otherwise raises.
+        """
         interval_us = -1 if rate_hz <= 0 else int(1e6 / rate_hz)
         try:
-            self.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, (message_id, interval_us))
+            self.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, (message_id, interval_us), pump=pump)
         except (CommandRefusedError, CommandTimeoutError):
-            if self.flavour != "ardupilot":
+            if not required:
+                return
+            stream = _DATA_STREAM_OF.get(message_id)
+            if self.flavour != "ardupilot" or stream is None:
                 raise
             sysid, compid = self.target
-            self.send(
-                self.mav.request_data_stream_encode(sysid, compid, M.MAV_DATA_STREAM_ALL, int(rate_hz), 1)
-            )
+            self.send(self.mav.request_data_stream_encode(sysid, compid, stream, round(rate_hz), 1))
 
-    def request_message(self, message_id: int) -> None:
+    def request_message(self, message_id: int, *, pump: Callable[[], None] | None = None) -> None:
         """MAV_CMD_REQUEST_MESSAGE (the answer arrives as telemetry)."""
-        self.command_long(M.MAV_CMD_REQUEST_MESSAGE, (message_id,))
+        self.command_long(M.MAV_CMD_REQUEST_MESSAGE, (message_id,), pump=pump)
 
     def set_mode(self, name: str, *, timeout_s: float = 3.0, pump: Callable[[], None] | None = None) -> None:
         """Set a mode by name (``GUIDED``, ``BRAKE``, ``HOLD``; PX4 ``OFFBOARD``, ``AUTO.LOITER``...)."""

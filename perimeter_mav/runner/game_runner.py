@@ -288,21 +288,21 @@ class GameRunner:
             pump = self.step if self.lockstep else None
             # What the game needs, at the rates it needs; the rest of the default streams slowed to 2 Hz
             # on this link (less to decode between a state's arrival and the decision).
-            for msg_id, hz in (
-                (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, rate),
-                (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 10.0),
-                (M.MAVLINK_MSG_ID_ATTITUDE, 2.0),
-                (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 2.0),
-                (M.MAVLINK_MSG_ID_ODOMETRY, 2.0),
-                (M.MAVLINK_MSG_ID_GPS_RAW_INT, 2.0),
-                (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, 2.0),
-                (M.MAVLINK_MSG_ID_VFR_HUD, 2.0),
+            link.request_interval(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, rate, pump=pump)
+            link.request_interval(M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 10.0, pump=pump)
+            for msg_id in (
+                M.MAVLINK_MSG_ID_ATTITUDE,
+                M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                M.MAVLINK_MSG_ID_ODOMETRY,
+                M.MAVLINK_MSG_ID_GPS_RAW_INT,
+                M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+                M.MAVLINK_MSG_ID_VFR_HUD,
             ):
-                link.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, int(1e6 / hz)), pump=pump)
+                link.request_interval(msg_id, 2.0, required=False, pump=pump)
             for msg_id in (M.MAVLINK_MSG_ID_HOME_POSITION, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN):
                 # not every autopilot answers both; one of them is enough
                 with contextlib.suppress(LinkError):
-                    link.command_long(M.MAV_CMD_REQUEST_MESSAGE, (msg_id,), pump=pump)
+                    link.request_message(msg_id, pump=pump)
 
             def located(lk: VehicleLink = link, pump: Callable[[], None] | None = pump) -> bool:
                 if pump is not None:
@@ -323,9 +323,6 @@ class GameRunner:
         if self.a.is_air:
             a0[2] = s.intruder_altitude_m
         return d0, a0
-
-    def _guided_mode(self, link: VehicleLink) -> str:
-        return "OFFBOARD" if link.flavour == "px4" else "GUIDED"
 
     def _hold_mode(self, link: VehicleLink) -> str:
         if link.flavour == "px4":
