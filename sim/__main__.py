@@ -100,6 +100,16 @@ def _positive(text: str) -> float:
     return v
 
 
+def _nonnegative(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``perimeter-sim`` argument parser."""
     p = _Parser(
@@ -133,6 +143,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--wind", metavar="SPEC", help="wind, e.g. 'steady=3,0,0;turb=light' (docs/jsbsim-and-wind.md)"
+    )
+    p.add_argument(
+        "--ready-after",
+        type=_nonnegative,
+        default=1.0,
+        metavar="S",
+        help="sim seconds after boot until the simulated EKF and GPS are ready: home and EKF origin set, "
+        "pre-arm checks pass (default 1; ArduPilot SITL needs about 40)",
+    )
+    p.add_argument(
+        "--exit-on-eof",
+        action="store_true",
+        help="exit when stdin reaches end of file: a launcher keeps a pipe open, so the vehicle ends with "
+        "the process that started it, whatever killed that",
     )
     p.add_argument("--stand-in-model", action="store_true", help=argparse.SUPPRESS)
     return p
@@ -221,13 +245,15 @@ def _configure(args: argparse.Namespace) -> VehicleServer:
             lockstep=args.lockstep,
             params=dict(args.param),
             sysid=sysid,
+            ready_after_s=args.ready_after,
         )
     except ParamError as exc:
         raise CliError(f"--param: {exc}") from exc
     outs = [_resolve(host, p) for host, p in args.out]
     clock = LockstepClock() if args.lockstep else RealtimeClock(args.speedup)
     try:
-        return VehicleServer(protocol, clock, ServerConfig((args.host, port), outs, key))
+        config = ServerConfig((args.host, port), outs, key, exit_on_eof_fd=0 if args.exit_on_eof else None)
+        return VehicleServer(protocol, clock, config)
     except OSError as exc:
         raise CliError(f"cannot listen on udp {args.host}:{port}: {exc.strerror or exc}") from exc
 

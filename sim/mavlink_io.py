@@ -13,6 +13,7 @@ due; lockstep ticks run only on a MAV_CMD_USER_1 advance request, after which th
 from __future__ import annotations
 
 import math
+import os
 import selectors
 import signal
 import socket
@@ -26,12 +27,18 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 from perimeter_mav.geo import GeoOrigin
 from perimeter_mav.mavwire import SIGNING_EPOCH_UNIX_S
 from sim.autopilot.core import Autopilot
-from sim.autopilot.flavour import MAV_RESULT_ACCEPTED, MAV_RESULT_FAILED, MAV_SEVERITY_WARNING
+from sim.autopilot.flavour import (
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_FAILED,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+    MAV_SEVERITY_WARNING,
+)
 from sim.autopilot.protocol import (
     DEFAULT_RATES_HZ,
     MAV_CMD_LOCKSTEP_ADVANCE,
     Advance,
     Reply,
+    StreamSchedule,
     VehicleProtocol,
 )
 from sim.clock import LockstepClock, RealtimeClock
@@ -74,14 +81,16 @@ class TelemetryEncoder:
         self.mav = mav.MAVLink(None, srcSystem=protocol.sysid, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
         if signing is not None:
             self.mav.signing = signing
+        self.last_frame: bytes | None = None
 
     def pack(self, msg: mav.MAVLink_message) -> bytes:
         """One message -> one frame; advances the sequence number as ``MAVLink.send`` would."""
         self.mav.srcSystem = self.protocol.sysid
-        buf = msg.pack(self.mav)
+        buf = bytes(msg.pack(self.mav))
         self.mav.seq = (self.mav.seq + 1) % 256
         self.mav.total_packets_sent += 1
-        return bytes(buf)
+        self.last_frame = buf
+        return buf
 
     def encode_due(self) -> list[bytes]:
         """Frames of every stream message due at the current sim time (and queued STATUSTEXTs)."""
@@ -127,8 +136,25 @@ class RxCounters:
 
 @dataclass
 class _Peer:
+    """One link: a client that wrote to us, or an ``--out`` address (``fixed``, never evicted).
+
+    Each link has its own parser, its own outgoing sequence numbers and its own stream rates (as ArduPilot
+    keeps them per serial port and PX4 per MAVLink instance), and remembers the frames of the last lockstep
+    interval it asked for so that a repeated request is answered again without stepping twice.
+    """
+
     parser: mav.MAVLink
+    encoder: TelemetryEncoder
+    streams: StreamSchedule
+    fixed: bool = False
     last_rx_s: float = 0.0
+    last_setpoint_stamp: int = 0  # time_boot_ms of the newest position target from this link
+    burst: list[bytes] | None = None  # frames of the lockstep interval being sent (None: not recording)
+    last_burst: list[bytes] = field(default_factory=list)
+    last_burst_target_ms: int = -1
+    # lockstep: the last command from this link and what it was answered, for a retry at the same instant
+    last_command: tuple[object, ...] | None = None
+    last_command_replies: list[Reply] = field(default_factory=list)
 
 
 @dataclass
@@ -138,6 +164,7 @@ class ServerConfig:
     bind: Address = ("127.0.0.1", 14560)
     outs: list[Address] = field(default_factory=list)
     signing_key: bytes | None = None
+    exit_on_eof_fd: int | None = None  # stop when this descriptor (the launcher's pipe) reaches end of file
 
 
 class VehicleServer:
@@ -157,6 +184,8 @@ class VehicleServer:
         self.encoder = TelemetryEncoder(protocol, signing=self.signing)
         self.counters = RxCounters()
         self.peers: dict[Address, _Peer] = {}
+        for addr in config.outs:
+            self.peers[addr] = self._new_peer(fixed=True)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
@@ -177,44 +206,58 @@ class VehicleServer:
         self._sig_dropped_reported = 0
 
     # -- sending ----------------------------------------------------------------------------------------
-    def _targets(self) -> list[Address]:
-        out = list(self.config.outs)
-        out.extend(a for a in self.peers if a not in out)
-        return out
+    def _new_peer(self, *, fixed: bool = False) -> _Peer:
+        return _Peer(
+            _new_parser(self.protocol.sysid, self.signing),
+            TelemetryEncoder(self.protocol, signing=self.signing),
+            StreamSchedule(self.ap.tick_s, None if fixed else self.ap.t_s),
+            fixed=fixed,
+        )
 
-    def _sendto(self, frames: Iterable[bytes], addrs: Iterable[Address]) -> None:
-        addrs = list(addrs)
-        for buf in frames:
-            for addr in addrs:
-                try:
-                    self.sock.sendto(buf, addr)
-                    self.counters.tx_frames += 1
-                except OSError:
-                    self.counters.tx_errors += 1
-
-    def _pack(self, msgs: Iterable[mav.MAVLink_message]) -> list[bytes]:
-        """Pack messages, counting (not raising on) any whose fields do not fit their wire types."""
-        out = []
+    def _send_peer(self, addr: Address, peer: _Peer, msgs: Iterable[mav.MAVLink_message]) -> None:
+        """Pack ``msgs`` with the link's own sequence numbers and send them to it."""
         for m in msgs:
             try:
-                out.append(self.encoder.pack(m))
+                buf = peer.encoder.pack(m)
             except (struct.error, ValueError, OverflowError, TypeError):
                 self.counters.encode_errors += 1
-        return out
+                continue
+            if peer.burst is not None:
+                peer.burst.append(buf)
+            self._send_bytes(buf, addr)
+
+    def _send_bytes(self, buf: bytes, addr: Address) -> None:
+        try:
+            self.sock.sendto(buf, addr)
+            self.counters.tx_frames += 1
+        except OSError:
+            self.counters.tx_errors += 1
+
+    def _send_all(self, msgs: list[mav.MAVLink_message]) -> None:
+        """The same messages to every link (STATUSTEXTs, parameter echoes)."""
+        if msgs:
+            for addr, peer in list(self.peers.items()):
+                self._send_peer(addr, peer, msgs)
 
     def _emit_due(self) -> None:
-        frames = self._pack(self.protocol.due_telemetry())
-        if frames:
-            self._sendto(frames, self._targets())
+        texts = self.protocol.announcements()
+        texts.extend(self.protocol.drain_statustexts())
+        built: dict[int, mav.MAVLink_message | None] = {}
+        for addr, peer in list(self.peers.items()):
+            msgs = self.protocol.due_streams(peer.streams, built)
+            msgs.extend(texts)
+            if msgs:
+                self._send_peer(addr, peer, msgs)
 
     # -- receiving --------------------------------------------------------------------------------------
     def _peer(self, addr: Address) -> _Peer:
         peer = self.peers.get(addr)
         if peer is None:
-            if len(self.peers) >= MAX_PEERS:
-                oldest = min(self.peers, key=lambda a: self.peers[a].last_rx_s)
+            evictable = [a for a, p in self.peers.items() if not p.fixed]
+            if len(self.peers) >= MAX_PEERS and evictable:
+                oldest = min(evictable, key=lambda a: self.peers[a].last_rx_s)
                 del self.peers[oldest]
-            peer = _Peer(_new_parser(self.protocol.sysid, self.signing))
+            peer = self._new_peer()
             self.peers[addr] = peer
         peer.last_rx_s = time.monotonic()
         return peer
@@ -245,7 +288,7 @@ class VehicleServer:
                 c.unknown += 1
                 continue
             c.messages += 1
-            self._dispatch(msg, addr)
+            self._dispatch(msg, addr, peer)
         self.protocol.rx_dropped = c.dropped()
         self.protocol.rx_bad_signature = c.bad_signature
         self._maybe_warn_signing()
@@ -257,11 +300,27 @@ class VehicleServer:
         self._last_sig_warn_s = self.ap.t_s
         self._sig_dropped_reported = dropped
         self.ap.say(f"Signing required: dropped {dropped} unsigned/bad-signature msgs", MAV_SEVERITY_WARNING)
-        self._sendto(self._pack(self.protocol.drain_statustexts()), self._targets())
+        self._send_all(self.protocol.drain_statustexts())
 
-    def _dispatch(self, msg: mav.MAVLink_message, addr: Address) -> None:
+    def _dispatch(self, msg: mav.MAVLink_message, addr: Address, peer: _Peer) -> None:
+        if self.clock.lockstep and msg.get_type().startswith("SET_POSITION_TARGET_"):
+            # lockstep: a target older than one already applied from this link (reordered or repeated
+            # delivery) is dropped, so that losses and duplicates cannot change the run
+            stamp = int(msg.time_boot_ms)
+            if stamp and stamp <= peer.last_setpoint_stamp:
+                return
+            peer.last_setpoint_stamp = stamp or peer.last_setpoint_stamp
+        key = None
+        if self.clock.lockstep and msg.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
+            key = _command_key(msg, self.ap.tick_index)
+            if getattr(msg, "confirmation", 1) > 0 and key == peer.last_command:
+                # lockstep: a retry of the command just answered, at the same sim instant (its ACK was
+                # lost): answer it again instead of acting twice, so a lost ACK cannot change the run
+                for r in peer.last_command_replies:
+                    self._send_peer(addr, peer, [r.msg])
+                return
         try:
-            replies, advance = self.protocol.handle(msg)
+            replies, advance = self.protocol.handle(msg, peer.streams)
         except Exception as exc:  # a message the handlers did not anticipate: count it, never crash
             self.counters.handler_errors += 1
             self.ap.say(f"Rejected {msg.get_type()}: {type(exc).__name__}", MAV_SEVERITY_WARNING)
@@ -271,28 +330,55 @@ class VehicleServer:
                     msg.command, MAV_RESULT_FAILED, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
                 )
                 replies = [*(Reply(m) for m in self.protocol.drain_statustexts()), Reply(ack)]
+        if key is not None and advance is None:
+            peer.last_command = key
+            peer.last_command_replies = [r for r in replies if not r.to_all]
         for r in replies:
-            self._sendto(self._pack([r.msg]), self._targets() if r.to_all else [addr])
+            if r.to_all:
+                self._send_all([r.msg])
+            else:
+                self._send_peer(addr, peer, [r.msg])
         if advance is not None:
-            self._advance(advance, addr)
+            self._advance(advance, addr, peer)
 
-    def _advance(self, adv: Advance, addr: Address) -> None:
+    def _advance_ack(self, adv: Advance, result: int, frames: int) -> mav.MAVLink_message:
+        """The advance's COMMAND_ACK: result_param2 = sim time (ms), progress = frames of the interval."""
+        return mav.MAVLink_command_ack_message(
+            MAV_CMD_LOCKSTEP_ADVANCE,
+            result,
+            min(frames, 255),
+            round(self.ap.t_s * 1000.0),
+            adv.target_system,
+            adv.target_component,
+        )
+
+    def _advance(self, adv: Advance, addr: Address, peer: _Peer) -> None:
         assert isinstance(self.clock, LockstepClock)
+        if adv.target_ms is not None:
+            if adv.target_ms == peer.last_burst_target_ms and adv.ticks == 0:
+                for buf in peer.last_burst:  # a repeat: the interval again, nothing stepped
+                    self._send_bytes(buf, addr)
+                return
+            if adv.ticks == 0 and adv.target_ms < round(self.ap.t_s * 1000.0):
+                return  # a stale repeat of an older interval: the client has moved on
+            if adv.setpoint_stamp and adv.setpoint_stamp != peer.last_setpoint_stamp:
+                # the client's last position target has not arrived: do not let time move without it
+                self._send_peer(addr, peer, [self._advance_ack(adv, MAV_RESULT_TEMPORARILY_REJECTED, 0)])
+                return
+        peer.burst = []
         self.clock.grant(adv.ticks)
         while self.clock.take():
             self.tick()
             if self._stop:  # SIGINT/SIGTERM during a long advance: stop now, no ACK
                 self.clock.granted_ticks = 0
+                peer.burst = None
                 return
-        ack = mav.MAVLink_command_ack_message(
-            MAV_CMD_LOCKSTEP_ADVANCE,
-            MAV_RESULT_ACCEPTED,
-            0,
-            round(self.ap.t_s * 1000.0),
-            adv.target_system,
-            adv.target_component,
-        )
-        self._sendto(self._pack([ack]), [addr])
+        frames, peer.burst = peer.burst, None
+        self._send_peer(addr, peer, [self._advance_ack(adv, MAV_RESULT_ACCEPTED, len(frames))])
+        if adv.target_ms is not None:
+            ack = peer.encoder.last_frame
+            peer.last_burst = [*frames, ack] if ack is not None else frames
+            peer.last_burst_target_ms = adv.target_ms
 
     def tick(self) -> None:
         """One autopilot tick, then the telemetry that came due."""
@@ -344,6 +430,8 @@ class VehicleServer:
             self.install_signal_handlers()
         sel.register(self.sock, selectors.EVENT_READ, "sock")
         sel.register(self._wake_r, selectors.EVENT_READ, "wake")
+        if self.config.exit_on_eof_fd is not None:
+            sel.register(self.config.exit_on_eof_fd, selectors.EVENT_READ, "parent")
         try:
             self._emit_due()  # telemetry due at t = 0 (to --out listeners)
             while not self._stop:
@@ -351,6 +439,8 @@ class VehicleServer:
                 for key, _ in sel.select(timeout):
                     if key.data == "sock":
                         self._drain_socket()
+                    elif key.data == "parent":
+                        self._check_parent(key.fd)
                     else:
                         try:
                             while self._wake_r.recv(512):
@@ -362,6 +452,17 @@ class VehicleServer:
             sel.close()
             self.close()
         return 0
+
+    def _check_parent(self, fd: int) -> None:
+        """The launcher's pipe is readable: end of file (the launcher is gone) stops the vehicle."""
+        try:
+            data = os.read(fd, 4096)
+        except BlockingIOError:
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self._stop = True
 
     def close(self) -> None:
         """Close the sockets."""
@@ -384,6 +485,15 @@ class VehicleServer:
             if self._stop:
                 break
         return clock.wall_delay_s((self.ap.tick_index + 1) * tick_s)
+
+
+def _command_key(msg: mav.MAVLink_message, tick: int) -> tuple[object, ...]:
+    """What identifies a command for the lockstep retry check: its fields (but the confirmation) and when.
+
+    Fields by ``repr`` so that NaN parameters (NAV_TAKEOFF's yaw, ...) compare equal.
+    """
+    fields = tuple(repr(getattr(msg, f)) for f in msg.get_fieldnames() if f != "confirmation")
+    return (msg.get_type(), tick, msg.get_srcSystem(), *fields)
 
 
 def build_stack(

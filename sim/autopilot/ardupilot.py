@@ -104,6 +104,7 @@ class ArduPilotFlavour(Flavour):
     setpoint_takes_off = False
     guided_needs_stream = False
     takeoff_alt_is_amsl = False
+    takeoff_spool_s = 0.5  # MOT_SPOOL_TIME default
 
     def _modes(self) -> list[ModeSpec]:
         return list(COPTER_MODES if self.kind == "quad" else ROVER_MODES)
@@ -187,3 +188,11 @@ class ArduPilotFlavour(Flavour):
     def text_mode_change_failed(self, name: str, reason: str) -> str:
         """ArduPilot style mode-change failure."""
         return f"Mode change to {name} failed: {reason}"
+
+    def text_disarmed(self) -> str:
+        """ArduPilot says this for every disarm (``AP_Arming_Copter::disarm``)."""
+        return "Disarming motors"
+
+    def text_auto_disarm(self, after_landing: bool) -> str:
+        """The same words for an automatic disarm (DISARM_DELAY, after LAND)."""
+        return "Disarming motors"

@@ -47,6 +47,7 @@ MAV_LANDED_STATE_LANDING = 4
 
 _GROUND_IDLE = MotionRef(vel_ned_mps=np.array([0.0, 0.0, 0.3]))
 _REACHED_M = 0.15
+PREARM_REPORT_PERIOD_S = 30.0  # ArduPilot repeats a failing pre-arm check's text this often (disarmed)
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,6 +102,12 @@ class Autopilot:
         self._hold_pos = np.zeros(3)
         self._hold_yaw = 0.0
         self._takeoff_z: float | None = None
+        # ArduCopter: after NAV_TAKEOFF the copter stays "landed" (land_complete) while its motors spool up
+        # and until it has left the ground; a position target in that window cancels the takeoff
+        self._liftoff_pending = False
+        self._spool_until_s = 0.0
+        self._last_prearm_report_s = 0.0  # as ArduPilot: the first report comes 30 s after boot
+        self._was_ready = False
         self._no_land_detect_until_s = 0.0
         self._ground_contact_s = 0.0
         self._landed_since_s = 0.0
@@ -191,23 +198,35 @@ class Autopilot:
         return stored
 
     # -- arming -----------------------------------------------------------------------------------------
+    def prearm_reason(self) -> str | None:
+        """Why the pre-arm checks fail now (None: they pass), in the stack's words (without its prefix)."""
+        if "ARMING_CHECK" in self.params and self.params.get("ARMING_CHECK") == 0:
+            return None
+        if not self.ready:
+            return "EKF3 still initialising" if self.flavour.name == "ardupilot" else "ekf2 missing data"
+        if not self.mode.can_arm:
+            return f"Mode {self.mode.name} not armable"
+        if self._outside_fence(self.state.pos_ned_m):
+            return "vehicle outside fence"
+        return None
+
+    def run_prearm_checks(self) -> Outcome:
+        """MAV_CMD_RUN_PREARM_CHECKS: report a failing check now (refused while armed, as on both stacks)."""
+        if self.armed:
+            return Outcome(MAV_RESULT_TEMPORARILY_REJECTED)
+        reason = self.prearm_reason()
+        if reason is not None:
+            self.say(self.flavour.text_prearm(reason), MAV_SEVERITY_CRITICAL)
+            self._last_prearm_report_s = self.t_s
+        return Outcome(MAV_RESULT_ACCEPTED)
+
     def arm(self, force: bool = False) -> Outcome:
         """MAV_CMD_COMPONENT_ARM_DISARM param1=1 with pre-arm checks (``force`` skips them)."""
         if self.armed:
             return Outcome(MAV_RESULT_ACCEPTED)
         fl = self.flavour
-        if "ARMING_CHECK" in self.params and self.params.get("ARMING_CHECK") == 0:
-            force = True
         if not force:
-            reason = None
-            if not self.ready:
-                reason = (
-                    "EKF still initialising" if fl.name == "ardupilot" else "ekf2 not ready, GPS fix pending"
-                )
-            elif not self.mode.can_arm:
-                reason = f"Mode {self.mode.name} not armable"
-            elif self._outside_fence(self.state.pos_ned_m):
-                reason = "vehicle outside fence"
+            reason = self.prearm_reason()
             if reason is not None:
                 return Outcome(fl.arm_denied_result, fl.text_prearm(reason), MAV_SEVERITY_CRITICAL)
         self.armed = True
@@ -236,7 +255,7 @@ class Autopilot:
                 else "Disarming denied: not landed"
             )
             return Outcome(self.flavour.arm_denied_result, text, MAV_SEVERITY_WARNING)
-        self._do_disarm(reason or "Disarming motors")
+        self._do_disarm(reason or self.flavour.text_disarmed())
         return Outcome(MAV_RESULT_ACCEPTED)
 
     def _do_disarm(self, text: str) -> None:
@@ -244,6 +263,7 @@ class Autopilot:
         self.model.set_armed(False)
         self._state = None
         self._takeoff_z = None
+        self._liftoff_pending = False
         self._rtl_phase = ""
         if self.kind == "quad":
             self.landed = True
@@ -283,6 +303,7 @@ class Autopilot:
         self._rtl_phase = ""
         if spec.behaviour not in (Behaviour.GUIDED, Behaviour.TAKEOFF):
             self._takeoff_z = None
+            self._liftoff_pending = False
         self._capture_hold()
         b = spec.behaviour
         if b is Behaviour.GUIDED:
@@ -352,12 +373,23 @@ class Autopilot:
     def _start_takeoff(self, alt_m: float) -> None:
         st = self.state
         self._takeoff_z = -float(alt_m)
+        self._hold_pos = np.array([st.pos_ned_m[0], st.pos_ned_m[1], -float(alt_m)])
+        self._hold_yaw = _yaw_of(st.quat_wxyz)
+        spool_s = self.flavour.takeoff_spool_s
+        if spool_s > 0.0 and self.landed:
+            # ArduCopter: motors spool up, then the climb; "landed" until the copter leaves the ground
+            self._liftoff_pending = True
+            self._spool_until_s = self.t_s + spool_s
+            self._set_ref(_GROUND_IDLE)
+            return
+        self._lift_off()
+        self._set_ref(MotionRef(pos_ned_m=self._hold_pos.copy(), yaw_rad=self._hold_yaw))
+
+    def _lift_off(self) -> None:
+        self._liftoff_pending = False
         self.landed = False
         self._flown_since_arm = True
         self._no_land_detect_until_s = self.t_s + 3.0
-        self._hold_pos = np.array([st.pos_ned_m[0], st.pos_ned_m[1], -float(alt_m)])
-        self._hold_yaw = _yaw_of(st.quat_wxyz)
-        self._set_ref(MotionRef(pos_ned_m=self._hold_pos.copy(), yaw_rad=self._hold_yaw))
 
     def land(self) -> Outcome:
         """MAV_CMD_NAV_LAND: switch to the LAND mode."""
@@ -385,7 +417,12 @@ class Autopilot:
             return False
         self._target = _Target(self._with_yaw(ref), self.t_s, ref.pos_ned_m is not None)
         self._target_timed_out = False
-        if self._takeoff_z is not None and not self.landed:
+        if self._liftoff_pending:
+            # ArduCopter: a target before lift-off ends the takeoff; the copter is still "landed", so its
+            # position controller idles it on the ground (and it disarms itself after DISARM_DELAY)
+            self._liftoff_pending = False
+            self._takeoff_z = None
+        elif self._takeoff_z is not None and not self.landed:
             self._takeoff_z = None  # a new destination replaces the takeoff climb
         self._update_ref_for_mode()
         return True
@@ -468,7 +505,9 @@ class Autopilot:
             self._set_ref(_GROUND_IDLE)
             return
         b = self.mode.behaviour
-        if self._takeoff_z is not None:
+        if self._liftoff_pending and self.t_s < self._spool_until_s:
+            self._set_ref(_GROUND_IDLE)  # motors still spooling up
+        elif self._takeoff_z is not None:
             self._set_ref(MotionRef(pos_ned_m=self._hold_pos.copy(), yaw_rad=self._hold_yaw))
         elif b is Behaviour.GUIDED:
             if self._target is None or self._target_timed_out:
@@ -500,6 +539,8 @@ class Autopilot:
     def step(self) -> None:
         """Run the autopilot logic at the current time, then advance the model by one tick."""
         st = self.state
+        if not self.armed:
+            self._report_prearm()
         if self.armed:
             self._land_detector(st)
         if self.armed:
@@ -516,6 +557,22 @@ class Autopilot:
         self.model.step(self.tick_s)
         self._state = None
         self.tick_index += 1
+
+    def _report_prearm(self) -> None:
+        """ArduPilot repeats a failing pre-arm check every PREARM_REPORT_PERIOD_S while disarmed."""
+        if self.flavour.name != "ardupilot" or self.t_s - self._last_prearm_report_s < PREARM_REPORT_PERIOD_S:
+            return
+        reason = self.prearm_reason() if not self.ready else None
+        if reason is not None:
+            self.say(self.flavour.text_prearm(reason), MAV_SEVERITY_CRITICAL)
+            self._last_prearm_report_s = self.t_s
+
+    def became_ready(self) -> bool:
+        """True exactly once: at the first tick the estimator is ready (home and EKF origin are set)."""
+        if self._was_ready or not self.ready:
+            return False
+        self._was_ready = True
+        return True
 
     def _land_detector(self, st: VehicleState) -> None:
         if self.kind != "quad":
@@ -540,7 +597,7 @@ class Autopilot:
         )
         delay = land_s if after_landing else pre_s
         if t - self._landed_since_s >= delay:
-            self._do_disarm("Disarming: landed" if after_landing else "Disarming: auto disarm (not flying)")
+            self._do_disarm(self.flavour.text_auto_disarm(after_landing))
 
     def _failsafes(self, st: VehicleState) -> None:
         t = self.t_s
@@ -567,7 +624,8 @@ class Autopilot:
         if gcs_lost and not self._gcs_failsafe_active:
             self._gcs_failsafe_active = True  # once per loss, as ArduPilot does
             if self.kind == "quad" and self.landed:
-                self._do_disarm("GCS Failsafe: disarming")
+                self.say("GCS Failsafe", MAV_SEVERITY_CRITICAL)
+                self._do_disarm(self.flavour.text_auto_disarm(False))
             else:
                 self._failsafe_to(gcs_action, "GCS Failsafe")
         elif not gcs_lost and self._gcs_failsafe_active:
@@ -596,6 +654,12 @@ class Autopilot:
 
     def _behaviour_tick(self, st: VehicleState) -> None:
         pos = st.pos_ned_m
+        if self._liftoff_pending:
+            if self.t_s >= self._spool_until_s and self._ref is _GROUND_IDLE:
+                self._set_ref(MotionRef(pos_ned_m=self._hold_pos.copy(), yaw_rad=self._hold_yaw))
+            elif self.t_s > self._spool_until_s and not st.on_ground:
+                self._lift_off()
+            return
         if self._takeoff_z is not None:
             if -float(pos[2]) >= -self._takeoff_z - _REACHED_M:
                 self._takeoff_z = None

@@ -99,6 +99,9 @@ class Flavour:
     guided_needs_stream: bool = False
     #: NAV_TAKEOFF param7: ArduPilot = altitude above home; PX4 = AMSL altitude.
     takeoff_alt_is_amsl: bool = False
+    #: ArduCopter: seconds of motor spool-up after NAV_TAKEOFF before the climb (MOT_SPOOL_TIME); until the
+    #: copter has left the ground it counts as landed and a position target cancels the takeoff. 0: none.
+    takeoff_spool_s: float = 0.0
 
     def __init__(self, kind: str):
         if kind not in ("quad", "rover"):
@@ -184,4 +187,12 @@ class Flavour:
 
     def text_mode_change_failed(self, name: str, reason: str) -> str:
         """STATUSTEXT for a refused mode change."""
+        raise NotImplementedError
+
+    def text_disarmed(self) -> str:
+        """STATUSTEXT when disarmed by command."""
+        raise NotImplementedError
+
+    def text_auto_disarm(self, after_landing: bool) -> str:
+        """STATUSTEXT of an automatic disarm (after landing, or armed on the ground without taking off)."""
         raise NotImplementedError

@@ -93,6 +93,7 @@ _SENSORS = (
     | mav.MAV_SYS_STATUS_SENSOR_BATTERY
     | mav.MAV_SYS_STATUS_PREARM_CHECK
 )
+_NEEDS_ORIGIN = (mav.MAVLINK_MSG_ID_HOME_POSITION, mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
 _NEEDS_EKF = (
     mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_AHRS | mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
 )
@@ -132,14 +133,20 @@ class Reply:
 
 @dataclass(frozen=True, slots=True)
 class Advance:
-    """Lockstep directive: step ``ticks`` autopilot ticks, emit due telemetry, then send ``ack``.
+    """Lockstep directive for the I/O layer: step to a sim time, emit due telemetry, then ACK last.
 
-    ``ack`` is completed by the I/O layer with the sim time after the advance (``result_param2``, ms).
+    Legacy form (``target_ms is None``): step ``ticks`` ticks from now. Exactly-once form (param3 = 1):
+    advance TO ``target_ms``; a request for a time already reached is a repeat and is answered by replaying
+    the interval's frames without stepping; ``setpoint_stamp`` (param4, 0 = no check) is the
+    ``time_boot_ms`` of the last position target the client sent before asking, so a lost target is
+    noticed before time moves (docs/sim-mavlink.md, "The lockstep protocol").
     """
 
     ticks: int
     target_system: int
     target_component: int
+    target_ms: int | None = None
+    setpoint_stamp: int = 0
 
 
 def quat_to_euler(q_wxyz: np.ndarray) -> tuple[float, float, float]:
@@ -164,12 +171,22 @@ def quat_to_rot(q_wxyz: np.ndarray) -> np.ndarray:
 
 
 class StreamSchedule:
-    """Per-message stream intervals and due times, in sim time."""
+    """Per-message stream intervals and due times, in sim time.
 
-    def __init__(self, tick_s: float):
+    A schedule made at boot sends every default stream at t = 0; one made later for a link that appears at
+    ``joined_s`` keeps the vehicle's grid (stream k of interval T at k T) and starts at the next point of it
+    after ``joined_s``, so a link sees the same instants whenever it joined.
+    """
+
+    def __init__(self, tick_s: float, joined_s: float | None = None):
         self.tick_s = tick_s
         self.interval_s: dict[MsgId, float] = {k: 1.0 / v for k, v in DEFAULT_RATES_HZ.items()}
-        self._next_due_s: dict[MsgId, float] = dict.fromkeys(self.interval_s, 0.0)
+        if joined_s is None:
+            self._next_due_s: dict[MsgId, float] = dict.fromkeys(self.interval_s, 0.0)
+        else:
+            self._next_due_s = {
+                k: (math.floor(joined_s / iv + 1e-9) + 1) * iv for k, iv in self.interval_s.items()
+            }
 
     def set_interval_us(self, msg_id: MsgId, interval_us: float, now_s: float) -> bool:
         """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, > 0 interval in microseconds."""
@@ -235,6 +252,7 @@ class VehicleProtocol:
         self.rx_dropped = 0
         self.rx_bad_signature = 0
         self._build_map = self._builders()
+        self._rx_streams = self.streams
 
     def _st(self) -> VehicleState:
         return self.ap.state if self.state_override is None else self.state_override
@@ -266,13 +284,24 @@ class VehicleProtocol:
         return out
 
     # -- dispatch ---------------------------------------------------------------------------------------
-    def handle(self, msg: mav.MAVLink_message) -> tuple[list[Reply], Advance | None]:
-        """Handle one decoded message; returns replies and an optional lockstep advance."""
+    def handle(
+        self, msg: mav.MAVLink_message, streams: StreamSchedule | None = None
+    ) -> tuple[list[Reply], Advance | None]:
+        """Handle one decoded message; returns replies and an optional lockstep advance.
+
+        ``streams`` is the schedule of the link the message came in on: SET_MESSAGE_INTERVAL,
+        GET_MESSAGE_INTERVAL and REQUEST_DATA_STREAM act on it only (rates are per link, as ArduPilot keeps
+        them per serial port and PX4 per MAVLink instance). Default: :attr:`streams`.
+        """
         kind = msg.get_type()
         handler = getattr(self, "_on_" + kind.lower(), None)
         if handler is None:
             return [], None
-        result = handler(msg)
+        self._rx_streams = self.streams if streams is None else streams
+        try:
+            result = handler(msg)
+        finally:
+            self._rx_streams = self.streams
         if isinstance(result, tuple):
             return result
         return (result or []), None
@@ -313,13 +342,28 @@ class VehicleProtocol:
                 return self._ack(
                     msg, cmd, Outcome(MAV_RESULT_DENIED, "Lockstep: vehicle runs in realtime")
                 ), None
+            src = msg.get_srcSystem(), msg.get_srcComponent()
+            if param_int(p[2]) == 1:  # exactly-once: advance TO param2 ms, param4 = last setpoint stamp
+                target_ms, stamp = p[1], p[3]
+                horizon_ms = ap.t_s * 1000.0 + LOCKSTEP_MAX_ADVANCE_S * 1000.0
+                if not (math.isfinite(target_ms) and 0 <= target_ms <= horizon_ms and math.isfinite(stamp)):
+                    return self._ack(
+                        msg, cmd, Outcome(MAV_RESULT_DENIED, f"Lockstep: bad target {target_ms!r} ms")
+                    ), None
+                target_ticks = round(target_ms * 1e-3 / ap.tick_s)
+                return [], Advance(
+                    max(target_ticks - ap.tick_index, 0),
+                    *src,
+                    target_ms=round(target_ticks * ap.tick_s * 1000.0),
+                    setpoint_stamp=max(param_int(stamp), 0),
+                )
             dt_s = p[0]
             if not math.isfinite(dt_s) or dt_s < 0 or dt_s > LOCKSTEP_MAX_ADVANCE_S:
                 return self._ack(
                     msg, cmd, Outcome(MAV_RESULT_DENIED, f"Lockstep: bad advance {dt_s!r}")
                 ), None
             ticks = round(dt_s / ap.tick_s)
-            return [], Advance(ticks, msg.get_srcSystem(), msg.get_srcComponent())
+            return [], Advance(ticks, *src)
         if cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
             force = param_int(p[1]) == 21196
             out = ap.arm(force) if p[0] >= 0.5 else ap.disarm(force)
@@ -351,22 +395,29 @@ class VehicleProtocol:
             return self._ack(msg, cmd, MAV_RESULT_ACCEPTED), None
         if cmd == mav.MAV_CMD_REQUEST_MESSAGE:
             want = param_int(p[0], -1)
+            if want in _NEEDS_ORIGIN and not ap.ready:
+                # as ArduPilot: accepted, but there is nothing to send before home / the EKF origin is set
+                return self._ack(msg, cmd, MAV_RESULT_ACCEPTED), None
             m = self.build(want)
             if m is None:
                 return self._ack(msg, cmd, MAV_RESULT_UNSUPPORTED), None
             return [*self._ack(msg, cmd, MAV_RESULT_ACCEPTED), Reply(m)], None
+        if cmd == mav.MAV_CMD_RUN_PREARM_CHECKS:
+            return self._ack(msg, cmd, ap.run_prearm_checks()), None
         if cmd == mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             return [*self._ack(msg, cmd, MAV_RESULT_ACCEPTED), Reply(self.autopilot_version())], None
         if cmd == mav.MAV_CMD_GET_HOME_POSITION:
+            if not ap.ready:
+                return self._ack(msg, cmd, MAV_RESULT_ACCEPTED), None
             return [*self._ack(msg, cmd, MAV_RESULT_ACCEPTED), Reply(self.home_position())], None
         if cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
-            ok = math.isfinite(p[1]) and self.streams.set_interval_us(param_int(p[0], -1), p[1], ap.t_s)
+            ok = math.isfinite(p[1]) and self._rx_streams.set_interval_us(param_int(p[0], -1), p[1], ap.t_s)
             return self._ack(msg, cmd, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_UNSUPPORTED), None
         if cmd == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
             mid = param_int(p[0], -1)
             if not 0 <= mid < 1 << 24:
                 return self._ack(msg, cmd, MAV_RESULT_UNSUPPORTED), None
-            reply = Reply(mav.MAVLink_message_interval_message(mid, self.streams.interval_us(mid)))
+            reply = Reply(mav.MAVLink_message_interval_message(mid, self._rx_streams.interval_us(mid)))
             return [*self._ack(msg, cmd, MAV_RESULT_ACCEPTED), reply], None
         return self._ack(msg, cmd, MAV_RESULT_UNSUPPORTED), None
 
@@ -612,18 +663,35 @@ class VehicleProtocol:
         rate = msg.req_message_rate if msg.start_stop else 0
         for g in groups:
             for mid in DATA_STREAM_GROUPS.get(g, ()):
-                self.streams.set_rate_hz(mid, rate, self.ap.t_s)
+                self._rx_streams.set_rate_hz(mid, rate, self.ap.t_s)
         return []
 
     # -- telemetry --------------------------------------------------------------------------------------
     def due_telemetry(self) -> list[mav.MAVLink_message]:
-        """Stream messages due at the current sim time, then queued STATUSTEXTs."""
+        """Stream messages due at the current sim time on the default schedule, then queued STATUSTEXTs."""
+        out = self.due_streams(self.streams, {})
+        out.extend(self.drain_statustexts())
+        return out
+
+    def announcements(self) -> list[mav.MAVLink_message]:
+        """Messages every link gets once, on events: HOME_POSITION and GPS_GLOBAL_ORIGIN when they are set."""
+        if self.ap.became_ready():
+            return [self.home_position(), self.gps_global_origin()]
+        return []
+
+    def due_streams(
+        self, streams: StreamSchedule, built: dict[MsgId, mav.MAVLink_message | None]
+    ) -> list[mav.MAVLink_message]:
+        """Stream messages due now on one link's schedule; ``built`` caches messages across links."""
         out = []
-        for mid in self.streams.due(self.ap.t_s):
-            m = self.build(mid)
+        for mid in streams.due(self.ap.t_s):
+            if mid in _NEEDS_ORIGIN and not self.ap.ready:
+                continue
+            if mid not in built:
+                built[mid] = self.build(mid)
+            m = built[mid]
             if m is not None:
                 out.append(m)
-        out.extend(self.drain_statustexts())
         return out
 
     def build(self, msg_id: MsgId) -> mav.MAVLink_message | None:

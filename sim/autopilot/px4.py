@@ -183,8 +183,16 @@ class PX4Flavour(Flavour):
 
     def text_prearm(self, reason: str) -> str:
         """PX4 style."""
-        return f"Arming denied: {reason}"
+        return f"Preflight Fail: {reason}"
 
     def text_mode_change_failed(self, name: str, reason: str) -> str:
         """PX4 style."""
         return f"Switching to {name} is currently not available: {reason}"
+
+    def text_disarmed(self) -> str:
+        """PX4 style."""
+        return "Disarmed by external command"
+
+    def text_auto_disarm(self, after_landing: bool) -> str:
+        """PX4 style."""
+        return "Disarmed by landing" if after_landing else "Disarmed by auto preflight disarming"

@@ -397,7 +397,7 @@ def test_set_mode_message_command_int_and_streams_content(ardupilot):
     )
     assert not [m for m in link.recv_all(timeout_s=0.3) if m.get_type() == "COMMAND_ACK"]
     assert link.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0)[0].result == 0
-    msgs = link.advance(4.0)
+    msgs = link.advance(5.0)  # 0.5 s motor spool-up, then the climb
     q = last(msgs, "ATTITUDE_QUATERNION")
     assert abs(q.q1**2 + q.q2**2 + q.q3**2 + q.q4**2 - 1.0) < 1e-5
     att = last(msgs, "ATTITUDE")
