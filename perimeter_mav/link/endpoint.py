@@ -78,7 +78,12 @@ def parse_endpoint(url: str) -> Endpoint:
 
 
 class Transport:
-    """A byte transport: ``fileno`` for selectors, ``send``, ``recv_all`` (non-blocking), ``close``."""
+    """A byte transport: ``fileno`` for selectors, ``send``, ``recv_all`` (non-blocking), ``close``.
+
+    ``refused`` counts the peer's "nothing listens here" answers (ICMP port unreachable on UDP).
+    """
+
+    refused: int = 0
 
     def fileno(self) -> int:
         """The descriptor to wait on."""
@@ -110,6 +115,9 @@ class UdpTransport(Transport):
         else:
             self.peer = (socket.gethostbyname(ep.host), ep.port)
             self.sock.bind(("127.0.0.1" if self.peer[0].startswith("127.") else "0.0.0.0", 0))
+            # connected: only the peer's datagrams are read, and "port unreachable" answers surface as
+            # ECONNREFUSED (counted in ``refused``) instead of being dropped silently
+            self.sock.connect(self.peer)
         self.fixed_peer = ep.kind == "udpout"
         self.sock.setblocking(False)
 
@@ -122,9 +130,14 @@ class UdpTransport(Transport):
         if self.peer is None:
             return
         try:
-            self.sock.sendto(data, self.peer)
-        except (BlockingIOError, ConnectionRefusedError):
+            if self.fixed_peer:
+                self.sock.send(data)
+            else:
+                self.sock.sendto(data, self.peer)
+        except BlockingIOError:
             pass
+        except ConnectionRefusedError:
+            self.refused += 1
         except OSError as exc:
             if exc.errno not in (errno.ENOBUFS, errno.EHOSTUNREACH, errno.ENETUNREACH):
                 raise
@@ -138,6 +151,7 @@ class UdpTransport(Transport):
             except (BlockingIOError, InterruptedError):
                 return out
             except ConnectionRefusedError:
+                self.refused += 1
                 continue
             if not self.fixed_peer:
                 self.peer = addr

@@ -8,11 +8,19 @@ notices link loss. Every command waits for its COMMAND_ACK with retries; a refus
 
 One link, one socket, no threads: :meth:`pump` reads whatever is ready; the blocking helpers wait on the
 socket with ``selectors`` and a deadline.
+
+What the link keeps of the vehicle: the newest LOCAL_POSITION_NED by the vehicle's own time (an older one
+arriving late never replaces a newer one), the heartbeat (mode, armed bit), SYS_STATUS (pre-arm health),
+EXTENDED_SYS_STATE (landed state), every STATUSTEXT with its severity (handed to ``on_statustext``), the
+origin, and an estimate of the vehicle's clock from TIMESYNC (:mod:`perimeter_mav.link.clocksync`).
+It also notices what makes a link fail silently: the vehicle signing its messages while we have no key,
+signatures that do not match our key, and a UDP port nobody listens on.
 """
 
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
 import selectors
 import time
@@ -24,7 +32,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perimeter_mav.geo import GeoOrigin
+from perimeter_mav.link.clocksync import ClockSync
 from perimeter_mav.link.endpoint import Endpoint, Transport, open_transport, parse_endpoint
+from perimeter_mav.link.errors import (
+    CommandRefusedError,
+    CommandTimeoutError,
+    HeartbeatTimeoutError,
+    LinkError,
+    LinkLostError,
+    NoListenerError,
+    SigningError,
+)
 from perimeter_mav.mavwire import (
     ARDUCOPTER_MODES,
     ARDUROVER_MODES,
@@ -56,28 +74,27 @@ _DATA_STREAM_OF = {
 }
 
 
-class LinkError(RuntimeError):
-    """Base of the link's typed errors; names the vehicle."""
+__all__ = [
+    "CommandRefusedError",
+    "CommandTimeoutError",
+    "Heartbeat",
+    "HeartbeatTimeoutError",
+    "LinkError",
+    "LinkLostError",
+    "LocalState",
+    "NoListenerError",
+    "SigningError",
+    "StatusText",
+    "SysStatus",
+    "VehicleLink",
+]
 
-
-class HeartbeatTimeoutError(LinkError):
-    """No autopilot heartbeat arrived in time."""
-
-
-class LinkLostError(LinkError):
-    """The vehicle stopped answering."""
-
-
-class CommandTimeoutError(LinkError):
-    """A command got no COMMAND_ACK after all retries."""
-
-
-class CommandRefusedError(LinkError):
-    """A command was acknowledged with a result other than ACCEPTED."""
-
-    def __init__(self, vehicle: str, command: str, result: str) -> None:
-        self.vehicle, self.command, self.result = vehicle, command, result
-        super().__init__(f"{vehicle}: {command} refused with {result}")
+SEQ_WINDOW = 64  # frames whose sequence numbers count as "seen" for lockstep de-duplication
+STAMP_MOD = 1 << 24  # setpoint stamps wrap here (exact in a float32 command parameter)
+REBOOT_BACKSTEP_S = 10.0  # a position this much older than the newest means the vehicle rebooted
+REASON_WAIT_S = 0.5  # after a refusal, how long to wait for the STATUSTEXT that says why
+REFUSED_LIMIT = 3  # "port unreachable" answers before a UDP endpoint is declared without listener
+SEVERITY_NAMES = ("emergency", "alert", "critical", "error", "warning", "notice", "info", "debug")
 
 
 def _enum_name(enum: str, value: int) -> str:
@@ -114,12 +131,47 @@ class Heartbeat:
         return bool(self.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    """One STATUSTEXT of the vehicle: MAV_SEVERITY (0 emergency .. 7 debug), text, arrival time here."""
+
+    severity: int
+    text: str
+    rx_mono_s: float
+
+    @property
+    def level(self) -> str:
+        """The severity's name (``"warning"``, ``"info"``, ...)."""
+        return SEVERITY_NAMES[self.severity] if 0 <= self.severity < len(SEVERITY_NAMES) else "info"
+
+
+@dataclass(frozen=True, slots=True)
+class SysStatus:
+    """SYS_STATUS sensor bitmasks (MAV_SYS_STATUS_SENSOR)."""
+
+    present: int
+    enabled: int
+    health: int
+
+    @property
+    def prearm_ok(self) -> bool | None:
+        """The autopilot's own pre-arm verdict (None if it does not report it)."""
+        bit = M.MAV_SYS_STATUS_PREARM_CHECK
+        if not self.present & bit:
+            return None
+        return bool(self.health & bit)
+
+
 @dataclass(slots=True)
 class LinkCounters:
     """Traffic statistics."""
 
     rx_messages: int = 0
     rx_bad: int = 0
+    rx_bad_signature: int = 0  # frames whose signature does not match our key
+    rx_signed: int = 0  # signed frames (counted whether or not we have a key)
+    rx_duplicate: int = 0  # frames dropped as repeats (lockstep replays, duplicated datagrams)
+    rx_stale_position: int = 0  # LOCAL_POSITION_NED older than the newest one (reordered)
     tx_messages: int = 0
     statustext: list[str] = field(default_factory=list)
 
@@ -139,12 +191,19 @@ class VehicleLink:
         signing_key: str | None = None,
         link_timeout_s: float = 2.0,
         clock: Callable[[], float] = time.monotonic,
+        sensor: Callable[[LocalState], LocalState] | None = None,
     ) -> None:
+        """Open the endpoint (nothing is sent until :meth:`connect`).
+
+        ``sensor`` (optional) maps every accepted LOCAL_POSITION_NED before it is kept, e.g. a seeded
+        sensor-noise model of an experiment.
+        """
         self.name = name
         self.endpoint = parse_endpoint(endpoint) if isinstance(endpoint, str) else endpoint
         self.transport: Transport = open_transport(self.endpoint)
         self.mav = M.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self.mav.robust_parsing = True
+        self.signing = bool(signing_key)
         if signing_key:
             self.mav.signing.secret_key = signing_key_from_text(signing_key)
             self.mav.signing.sign_outgoing = True
@@ -153,17 +212,39 @@ class VehicleLink:
         self.want_sysid, self.want_compid = sysid, compid
         self.link_timeout_s = link_timeout_s
         self.clock = clock
+        self.sensor = sensor
         self.heartbeat: Heartbeat | None = None
+        self.heartbeat_rx_s: float | None = None
         self.local: LocalState | None = None
         self.attitude_q: FloatArray | None = None
         self.global_pos: tuple[float, float, float] | None = None  # lat, lon, alt AMSL
         self.home: tuple[float, float, float, FloatArray] | None = None  # lat, lon, alt, local xyz of home
         self.origin_geo: tuple[float, float, float] | None = None  # GPS_GLOBAL_ORIGIN
+        self.sys_status: SysStatus | None = None
+        self.landed_state: int | None = None  # MAV_LANDED_STATE of EXTENDED_SYS_STATE
+        self.statustexts: collections.deque[StatusText] = collections.deque(maxlen=200)
         self.acks: dict[int, list[object]] = {}
         self.params: dict[str, float] = {}
         self.last_rx_s = clock()
         self.counters = LinkCounters()
+        self.clock_sync = ClockSync()
+        #: called with every decoded message from the vehicle
         self.on_message: Callable[[object], None] | None = None
+        #: called with every STATUSTEXT of the vehicle
+        self.on_statustext: Callable[[VehicleLink, StatusText], None] | None = None
+        #: called with every frame in or out: (``"rx"`` / ``"tx"``, bytes, time.time()); .tlog writers, routers
+        self.taps: list[Callable[[str, bytes, float], None]] = []
+        #: called while waiting for an answer (COMMAND_ACK, PARAM_VALUE); keeps setpoint streams alive in
+        #: realtime, and must never advance a lockstep vehicle's time (commands are answered without it)
+        self.keepalive: Callable[[], None] | None = None
+        #: drop frames whose sequence number was seen among the last ``SEQ_WINDOW`` (lockstep replays)
+        self.dedupe = False
+        #: ``time_boot_ms`` stamp of the newest position target sent and the message itself (lockstep)
+        self.setpoint_stamp_ms = 0
+        self.last_setpoint: object | None = None
+        self.rx_frames = 0  # frames accepted from the autopilot component
+        self.seq_rx_index: dict[int, int] = {}  # sequence number -> rx_frames index of its last arrival
+        self._seen_seq: collections.deque[int] = collections.deque(maxlen=SEQ_WINDOW)
         self._t0 = clock()
         self._local_seq = 0
         self._pending: collections.deque[bytes] = collections.deque()
@@ -189,8 +270,14 @@ class VehicleLink:
 
     def send(self, msg: object) -> float:
         """Encode and send one message; returns time.monotonic() after it left the socket."""
-        self.transport.send(msg.pack(self.mav))  # type: ignore[attr-defined]
+        buf = msg.pack(self.mav)  # type: ignore[attr-defined]
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.transport.send(buf)
         self.counters.tx_messages += 1
+        if self.taps:
+            now = time.time()
+            for tap in self.taps:
+                tap("tx", bytes(buf), now)
         return self.clock()
 
     def pump(self, *, until_position: bool = False) -> int:
@@ -201,9 +288,16 @@ class VehicleLink:
         the telemetry queued behind it.
         """
         n = 0
-        self._pending.extend(self.transport.recv_all())
+        try:
+            self._pending.extend(self.transport.recv_all())
+        except ConnectionError as exc:  # a TCP autopilot closed the connection
+            raise LinkLostError(f"{self.name}: {exc} ({self.endpoint})") from None
         while self._pending:
             chunk = self._pending.popleft()
+            if self.taps:
+                now = time.time()
+                for tap in self.taps:
+                    tap("rx", chunk, now)
             seq_before = self._local_seq
             try:
                 msgs = self.mav.parse_buffer(chunk) or []
@@ -214,10 +308,17 @@ class VehicleLink:
                 continue
             for msg in msgs:
                 if msg.get_type() == "BAD_DATA":
-                    self.counters.rx_bad += 1
+                    if "signature" in str(getattr(msg, "reason", "")).lower():
+                        self.counters.rx_bad_signature += 1
+                    else:
+                        self.counters.rx_bad += 1
                     continue
-                n += 1
-                self._handle(msg)
+                try:
+                    handled = self._handle(msg)
+                except (AttributeError, TypeError, ValueError, OverflowError, IndexError):
+                    self.counters.rx_bad += 1  # a well-framed message with values we cannot use
+                    continue
+                n += handled
             if until_position and self._local_seq != seq_before:
                 break
         return n
@@ -233,53 +334,77 @@ class VehicleLink:
             self._sel.select(timeout_s)
         self.pump()
 
-    def wait_until(self, predicate: Callable[[], object], timeout_s: float, what: str) -> object:
-        """Pump until ``predicate()`` is truthy; raises LinkLostError naming ``what`` on timeout."""
+    def wait_until(
+        self,
+        predicate: Callable[[], object],
+        timeout_s: float,
+        what: str,
+        *,
+        pump: Callable[[], None] | None = None,
+    ) -> object:
+        """Pump until ``predicate()`` is truthy; raises LinkLostError naming ``what`` on timeout.
+
+        ``pump`` (optional) runs between polls, e.g. a lockstep driver advancing the vehicle's time.
+        A link that cannot work (no listener, signing mismatch) raises its typed error at once.
+        """
         deadline = self.clock() + timeout_s
         while True:
             self.pump()
             value = predicate()
             if value:
                 return value
+            self.raise_if_unusable()
             left = deadline - self.clock()
             if left <= 0:
                 raise LinkLostError(f"{self.name}: no {what} within {timeout_s:.1f} s from {self.endpoint}")
-            self._sel.select(min(left, 0.05))
+            if pump is not None:
+                pump()
+            else:
+                self._sel.select(min(left, 0.05))
 
-    def _handle(self, msg: object) -> None:
+    def _handle(self, msg: object) -> int:
+        """Keep what one decoded message says; returns 1 if it was the vehicle's and used, else 0."""
         mtype = msg.get_type()  # type: ignore[attr-defined]
         src = msg.get_srcSystem(), msg.get_srcComponent()  # type: ignore[attr-defined]
         if mtype == "HEARTBEAT":
             if msg.type == M.MAV_TYPE_GCS or msg.autopilot == M.MAV_AUTOPILOT_INVALID:  # type: ignore[attr-defined]
-                return
+                return 0
             if self.want_sysid is not None and src[0] != self.want_sysid:
-                return
+                return 0
             if self.want_compid is not None and src[1] != self.want_compid:
-                return
+                return 0
             if self.heartbeat is not None and src != (self.heartbeat.sysid, self.heartbeat.compid):
-                return
+                return 0
+        if self.heartbeat is not None and src[0] != self.heartbeat.sysid:
+            return 0
+        header = getattr(msg, "_header", None)
+        if header is not None and header.incompat_flags & M.MAVLINK_IFLAG_SIGNED:
+            self.counters.rx_signed += 1
+        if self.heartbeat is not None and src[1] == self.heartbeat.compid:
+            seq = msg.get_seq()  # type: ignore[attr-defined]
+            if self.dedupe:
+                if seq in self._seen_seq:
+                    self.counters.rx_duplicate += 1
+                    return 0
+                self._seen_seq.append(seq)
+            self.seq_rx_index[seq] = self.rx_frames
+            self.rx_frames += 1
+        now = self.clock()
+        if mtype == "HEARTBEAT":
             self.heartbeat = Heartbeat(
                 src[0],
                 src[1],
-                msg.autopilot,
-                msg.type,
-                msg.base_mode,
+                msg.autopilot,  # type: ignore[attr-defined]
+                msg.type,  # type: ignore[attr-defined]
+                msg.base_mode,  # type: ignore[attr-defined]
                 msg.custom_mode,  # type: ignore[attr-defined]
-                msg.system_status,
-            )  # type: ignore[attr-defined]
-        if self.heartbeat is not None and src[0] != self.heartbeat.sysid:
-            return
-        self.counters.rx_messages += 1
-        self.last_rx_s = self.clock()
-        if mtype == "LOCAL_POSITION_NED":
-            self._local_seq += 1
-            self.local = LocalState(
-                msg.time_boot_ms / 1000.0,  # type: ignore[attr-defined]
-                np.array([msg.x, msg.y, msg.z], dtype=float),  # type: ignore[attr-defined]
-                np.array([msg.vx, msg.vy, msg.vz], dtype=float),  # type: ignore[attr-defined]
-                self.last_rx_s,
-                self._local_seq,
+                msg.system_status,  # type: ignore[attr-defined]
             )
+            self.heartbeat_rx_s = now
+        self.counters.rx_messages += 1
+        self.last_rx_s = now
+        if mtype == "LOCAL_POSITION_NED":
+            self._on_local_position(msg, now)
         elif mtype == "COMMAND_ACK":
             self.acks.setdefault(msg.command, []).append(msg)  # type: ignore[attr-defined]
         elif mtype == "ATTITUDE_QUATERNION":
@@ -288,20 +413,52 @@ class VehicleLink:
             self.global_pos = (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)  # type: ignore[attr-defined]
         elif mtype == "HOME_POSITION":
             self.home = (
-                msg.latitude / 1e7,
-                msg.longitude / 1e7,
+                msg.latitude / 1e7,  # type: ignore[attr-defined]
+                msg.longitude / 1e7,  # type: ignore[attr-defined]
                 msg.altitude / 1000.0,  # type: ignore[attr-defined]
-                np.array([msg.x, msg.y, msg.z], dtype=float),
-            )  # type: ignore[attr-defined]
+                np.array([msg.x, msg.y, msg.z], dtype=float),  # type: ignore[attr-defined]
+            )
         elif mtype == "GPS_GLOBAL_ORIGIN":
             self.origin_geo = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)  # type: ignore[attr-defined]
+        elif mtype == "SYS_STATUS":
+            self.sys_status = SysStatus(
+                msg.onboard_control_sensors_present,  # type: ignore[attr-defined]
+                msg.onboard_control_sensors_enabled,  # type: ignore[attr-defined]
+                msg.onboard_control_sensors_health,  # type: ignore[attr-defined]
+            )
+        elif mtype == "EXTENDED_SYS_STATE":
+            self.landed_state = int(msg.landed_state)  # type: ignore[attr-defined]
+        elif mtype == "TIMESYNC":
+            if msg.tc1 != 0:  # type: ignore[attr-defined]
+                self.clock_sync.on_reply(msg.tc1, msg.ts1, now)  # type: ignore[attr-defined]
         elif mtype == "PARAM_VALUE":
             self.params[msg.param_id] = float(msg.param_value)  # type: ignore[attr-defined]
         elif mtype == "STATUSTEXT":
-            self.counters.statustext.append(msg.text)  # type: ignore[attr-defined]
+            st = StatusText(int(msg.severity), str(msg.text), now)  # type: ignore[attr-defined]
+            self.statustexts.append(st)
+            self.counters.statustext.append(st.text)
             del self.counters.statustext[:-50]
+            if self.on_statustext is not None:
+                self.on_statustext(self, st)
         if self.on_message is not None:
             self.on_message(msg)
+        return 1
+
+    def _on_local_position(self, msg: object, now: float) -> None:
+        t = msg.time_boot_ms / 1000.0  # type: ignore[attr-defined]
+        newest = self.local
+        if newest is not None and newest.t_vehicle_s - REBOOT_BACKSTEP_S < t <= newest.t_vehicle_s:
+            self.counters.rx_stale_position += 1  # reordered or repeated: keep the newest
+            return
+        self._local_seq += 1
+        state = LocalState(
+            t,
+            np.array([msg.x, msg.y, msg.z], dtype=float),  # type: ignore[attr-defined]
+            np.array([msg.vx, msg.vy, msg.vz], dtype=float),  # type: ignore[attr-defined]
+            now,
+            self._local_seq,
+        )
+        self.local = self.sensor(state) if self.sensor is not None else state
 
     # ----------------------------------------------------------------- state
     @property
@@ -324,15 +481,41 @@ class VehicleLink:
         )
 
     @property
+    def armed(self) -> bool:
+        """The armed bit of the latest heartbeat."""
+        return self.heartbeat is not None and self.heartbeat.armed
+
+    @property
     def mode_name(self) -> str:
         """The current mode, by name."""
         if self.heartbeat is None:
             return "?"
-        cm = self.heartbeat.custom_mode
+        return self.mode_name_of(self.heartbeat.custom_mode)
+
+    def mode_name_of(self, custom_mode: int) -> str:
+        """Name of a custom_mode value in this vehicle's numbering."""
         if self.flavour == "px4":
-            return px4_mode_name(cm)
+            return px4_mode_name(custom_mode)
         table = ARDUROVER_MODES if self.is_rover else ARDUCOPTER_MODES
-        return next((k for k, v in table.items() if v == cm), f"?{cm}")
+        return next((k for k, v in table.items() if v == custom_mode), f"?{custom_mode}")
+
+    def mode_number(self, name: str) -> tuple[int, int]:
+        """``(custom_mode, mask)`` of a mode name: the heartbeat's custom_mode & mask equals it in that mode."""
+        if self.flavour == "px4":
+            main, sub = px4_custom_mode(name)
+            want = (main << 16) | (sub << 24)
+            return want, 0xFFFF0000
+        table = ARDUROVER_MODES if self.is_rover else ARDUCOPTER_MODES
+        if name not in table:
+            raise LinkError(f"{self.name}: mode {name!r} unknown; accepted: {', '.join(table)}")
+        return table[name], 0xFFFFFFFF
+
+    def in_mode(self, name: str) -> bool:
+        """Whether the latest heartbeat shows mode ``name``."""
+        if self.heartbeat is None:
+            return False
+        want, mask = self.mode_number(name)
+        return (self.heartbeat.custom_mode & mask) == (want & mask)
 
     def age_s(self) -> float:
         """Seconds since the last message from the vehicle."""
@@ -345,6 +528,19 @@ class VehicleLink:
                 f"{self.name}: vehicle silent for {self.age_s():.1f} s (link lost) on {self.endpoint}"
             )
 
+    def last_statustext(self, *, since_s: float = -math.inf, prefix: str = "") -> StatusText | None:
+        """The newest STATUSTEXT that arrived after ``since_s`` (monotonic) and starts with ``prefix``."""
+        for st in reversed(self.statustexts):
+            if st.rx_mono_s < since_s:
+                return None
+            if st.text.startswith(prefix):
+                return st
+        return None
+
+    def vehicle_time_s(self) -> float | None:
+        """The vehicle's boot clock now, estimated from TIMESYNC (None before the first answer)."""
+        return self.clock_sync.vehicle_now_s(self.clock())
+
     def geo_origin(self) -> GeoOrigin:
         """Geodetic origin of the vehicle's local NED frame: GPS_GLOBAL_ORIGIN, else from HOME_POSITION."""
         if self.origin_geo is not None:
@@ -354,25 +550,57 @@ class VehicleLink:
             return GeoOrigin(*GeoOrigin(lat, lon, alt).from_ned(-local))
         raise LinkError(f"{self.name}: the vehicle has not reported GPS_GLOBAL_ORIGIN or HOME_POSITION")
 
+    def raise_if_unusable(self) -> None:
+        """Raise the typed error of a link that cannot work: nobody listening, or a signing mismatch."""
+        if self.transport.refused >= REFUSED_LIMIT and self.counters.rx_messages == 0:
+            raise NoListenerError(
+                f"{self.name}: nothing listens at {self.endpoint} (the system answers 'port unreachable'): "
+                "is the vehicle running, and on that port?"
+            )
+        c = self.counters
+        if self.signing and c.rx_bad_signature >= 3 and c.rx_bad_signature > 2 * c.rx_messages:
+            raise SigningError(
+                f"{self.name}: the vehicle's messages at {self.endpoint} are signed with a different key "
+                f"({c.rx_bad_signature} rejected): check --signing-key"
+            )
+
+    def _diagnose_silence(self, what: str) -> LinkError:
+        """The error to raise when ``what`` got no answer: signing, no listener, link lost, or a timeout."""
+        self.raise_if_unusable()
+        if not self.signing and self.counters.rx_signed > 0:
+            said = self.last_statustext(prefix="Signing")
+            hint = f' (it says "{said.text}")' if said is not None else ""
+            return SigningError(
+                f"{self.name}: no answer to {what}: the vehicle signs its messages and drops unsigned "
+                f"commands{hint}: pass its key with --signing-key"
+            )
+        if self.age_s() > self.link_timeout_s:
+            return LinkLostError(
+                f"{self.name}: vehicle silent for {self.age_s():.1f} s (link lost) on {self.endpoint}; "
+                f"no answer to {what}"
+            )
+        return CommandTimeoutError(f"{self.name}: no answer to {what}")
+
     # ----------------------------------------------------------------- handshake
     def connect(self, timeout_s: float = 10.0, *, pump: Callable[[], None] | None = None) -> Heartbeat:
         """Say hello (so a udpout peer learns us), then wait for the autopilot's heartbeat.
 
-        ``pump`` is called while waiting (a lockstep driver advances the vehicle's time there).
+        ``pump`` is called while waiting (a lockstep driver advances the vehicle's time there). Fails early
+        with :class:`NoListenerError` or :class:`SigningError` when that is why nothing arrives.
         """
         deadline = self.clock() + timeout_s
-
-        def seen() -> Heartbeat | None:
-            if pump is not None and self.heartbeat is None:
-                pump()
-            return self.heartbeat
-
         while self.heartbeat is None:
             self.send_gcs_heartbeat()
             try:
-                self.wait_until(seen, min(1.0, max(deadline - self.clock(), 0.01)), "heartbeat")
+                self.wait_until(
+                    lambda: self.heartbeat,
+                    min(0.5, max(deadline - self.clock(), 0.01)),
+                    "heartbeat",
+                    pump=pump,
+                )
             except LinkLostError:
                 if self.clock() >= deadline:
+                    self.raise_if_unusable()
                     raise HeartbeatTimeoutError(
                         f"{self.name}: no autopilot heartbeat within {timeout_s:.1f} s on {self.endpoint}"
                     ) from None
@@ -384,7 +612,25 @@ class VehicleLink:
             self.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE)
         )
 
+    def send_timesync(self) -> None:
+        """A TIMESYNC request; the answer feeds :attr:`clock_sync`."""
+        self.send(self.mav.timesync_encode(0, ClockSync.request_token(self.clock())))
+
     # ----------------------------------------------------------------- commands
+    def _wait_answer(self, timeout_s: float, done: Callable[[], object]) -> object:
+        """Pump (and keep streams alive) until ``done()`` returns something or ``timeout_s`` passes."""
+        deadline = self.clock() + timeout_s
+        while True:
+            value = done()
+            if value is not None:
+                return value
+            left = deadline - self.clock()
+            if left <= 0:
+                return None
+            if self.keepalive is not None:
+                self.keepalive()
+            self.wait(min(0.02, left))
+
     def command_long(
         self,
         command: int,
@@ -392,47 +638,39 @@ class VehicleLink:
         *,
         timeout_s: float = 0.5,
         retries: int = 3,
-        pump: Callable[[], None] | None = None,
     ) -> object:
         """Send COMMAND_LONG and wait for its ACK (retrying with the confirmation counter).
 
-        ``pump`` (optional) is called while waiting, e.g. to keep a lockstep simulation advancing.
+        A refusal raises :class:`CommandRefusedError` carrying the autopilot's reason (the STATUSTEXT that
+        came with it). No answer: :class:`SigningError`, :class:`NoListenerError`, :class:`LinkLostError`
+        or :class:`CommandTimeoutError`, whichever explains it.
         """
         p = (list(params) + [0.0] * 7)[:7]
         name = _enum_name("MAV_CMD", command)
         sysid, compid = self.target
+        sent_s = self.clock()
+
+        def ack() -> object:
+            for a in self.acks.pop(command, []):
+                if a.result != M.MAV_RESULT_IN_PROGRESS:  # type: ignore[attr-defined]
+                    return a
+            return None
+
         for attempt in range(retries + 1):
             self.acks.pop(command, None)
             self.send(self.mav.command_long_encode(sysid, compid, command, attempt, *p))
-            deadline = self.clock() + timeout_s
-            while self.clock() < deadline:
-                if pump is not None:
-                    pump()
-                self.wait(min(0.02, max(deadline - self.clock(), 0.0)))
-                for ack in self.acks.pop(command, []):
-                    result = ack.result  # type: ignore[attr-defined]
-                    if result == M.MAV_RESULT_IN_PROGRESS:
-                        deadline = self.clock() + timeout_s
-                        continue
-                    if result != M.MAV_RESULT_ACCEPTED:
-                        raise CommandRefusedError(self.name, name, _enum_name("MAV_RESULT", result))
-                    return ack
-        if self.age_s() > min(self.link_timeout_s, (retries + 1) * timeout_s):
-            raise LinkLostError(
-                f"{self.name}: vehicle silent for {self.age_s():.1f} s (link lost) on {self.endpoint}; "
-                f"no COMMAND_ACK for {name}"
-            )
-        raise CommandTimeoutError(f"{self.name}: no COMMAND_ACK for {name} after {retries + 1} attempts")
+            got = self._wait_answer(timeout_s, ack)
+            if got is None:
+                continue
+            result = got.result  # type: ignore[attr-defined]
+            if result != M.MAV_RESULT_ACCEPTED:
+                said = self._wait_answer(REASON_WAIT_S, lambda: self.last_statustext(since_s=sent_s))
+                reason = said.text if isinstance(said, StatusText) else None
+                raise CommandRefusedError(self.name, name, _enum_name("MAV_RESULT", result), reason)
+            return got
+        raise self._diagnose_silence(f"{name} after {retries + 1} attempts")
 
-    def set_param(
-        self,
-        name: str,
-        value: float,
-        *,
-        timeout_s: float = 1.0,
-        retries: int = 3,
-        pump: Callable[[], None] | None = None,
-    ) -> float:
+    def set_param(self, name: str, value: float, *, timeout_s: float = 1.0, retries: int = 3) -> float:
         """PARAM_SET and wait for the PARAM_VALUE echo; returns the value the autopilot kept."""
         sysid, compid = self.target
         for _ in range(retries + 1):
@@ -440,39 +678,23 @@ class VehicleLink:
             self.send(
                 self.mav.param_set_encode(sysid, compid, name.encode(), float(value), M.MAV_PARAM_TYPE_REAL32)
             )
-            deadline = self.clock() + timeout_s
-            while self.clock() < deadline:
-                if pump is not None:
-                    pump()
-                self.wait(0.01)
-                if name in self.params:
-                    return self.params[name]
-        raise CommandTimeoutError(f"{self.name}: no PARAM_VALUE echo for PARAM_SET {name} = {value}")
+            got = self._wait_answer(timeout_s, lambda: self.params.get(name))
+            if got is not None:
+                return float(got)  # type: ignore[arg-type]
+        raise self._diagnose_silence(f"PARAM_SET {name} = {value}")
 
-    def get_param(
-        self, name: str, *, timeout_s: float = 1.0, pump: Callable[[], None] | None = None
-    ) -> float:
+    def get_param(self, name: str, *, timeout_s: float = 1.0, retries: int = 1) -> float:
         """PARAM_REQUEST_READ by name."""
         sysid, compid = self.target
-        self.params.pop(name, None)
-        self.send(self.mav.param_request_read_encode(sysid, compid, name.encode(), -1))
-        deadline = self.clock() + timeout_s
-        while self.clock() < deadline:
-            if pump is not None:
-                pump()
-            self.wait(0.01)
-            if name in self.params:
-                return self.params[name]
-        raise CommandTimeoutError(f"{self.name}: no PARAM_VALUE for {name}")
+        for _ in range(retries + 1):
+            self.params.pop(name, None)
+            self.send(self.mav.param_request_read_encode(sysid, compid, name.encode(), -1))
+            got = self._wait_answer(timeout_s, lambda: self.params.get(name))
+            if got is not None:
+                return float(got)  # type: ignore[arg-type]
+        raise CommandTimeoutError(f"{self.name}: no PARAM_VALUE for {name} (does this autopilot have it?)")
 
-    def request_interval(
-        self,
-        message_id: int,
-        rate_hz: float,
-        *,
-        required: bool = True,
-        pump: Callable[[], None] | None = None,
-    ) -> None:
+    def request_interval(self, message_id: int, rate_hz: float, *, required: bool = True) -> None:
         """SET_MESSAGE_INTERVAL for one message (``rate_hz <= 0`` stops it).
 
         Refused or unanswered: an optional request (``required=False``, a rate that is merely nicer to have)
@@ -481,7 +703,7 @@ class VehicleLink:
         """
         interval_us = -1 if rate_hz <= 0 else int(1e6 / rate_hz)
         try:
-            self.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, (message_id, interval_us), pump=pump)
+            self.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, (message_id, interval_us))
         except (CommandRefusedError, CommandTimeoutError):
             if not required:
                 return
@@ -491,66 +713,95 @@ class VehicleLink:
             sysid, compid = self.target
             self.send(self.mav.request_data_stream_encode(sysid, compid, stream, round(rate_hz), 1))
 
-    def request_message(self, message_id: int, *, pump: Callable[[], None] | None = None) -> None:
+    def request_message(self, message_id: int) -> None:
         """MAV_CMD_REQUEST_MESSAGE (the answer arrives as telemetry)."""
-        self.command_long(M.MAV_CMD_REQUEST_MESSAGE, (message_id,), pump=pump)
+        self.command_long(M.MAV_CMD_REQUEST_MESSAGE, (message_id,))
 
-    def set_mode(self, name: str, *, timeout_s: float = 3.0, pump: Callable[[], None] | None = None) -> None:
-        """Set a mode by name (``GUIDED``, ``BRAKE``, ``HOLD``; PX4 ``OFFBOARD``, ``AUTO.LOITER``...)."""
+    def send_set_mode(self, name: str) -> None:
+        """DO_SET_MODE for mode ``name`` and wait for its ACK (not for the heartbeat)."""
         if self.flavour == "px4":
             main, sub = px4_custom_mode(name)
             params: tuple[float, ...] = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
-            want = (main << 16) | (sub << 24)
         else:
-            table = ARDUROVER_MODES if self.is_rover else ARDUCOPTER_MODES
-            if name not in table:
-                raise LinkError(f"{self.name}: mode {name!r} unknown; accepted: {', '.join(table)}")
-            want = table[name]
+            want, _ = self.mode_number(name)
             params = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, want)
-        self.command_long(M.MAV_CMD_DO_SET_MODE, params, pump=pump)
-        mask = 0xFFFF0000 if self.flavour == "px4" else 0xFFFFFFFF
+        self.command_long(M.MAV_CMD_DO_SET_MODE, params)
 
-        def in_mode() -> bool:
-            if pump is not None:
-                pump()
-            return self.heartbeat is not None and (self.heartbeat.custom_mode & mask) == (want & mask)
+    def set_mode(self, name: str, *, timeout_s: float = 3.0, pump: Callable[[], None] | None = None) -> None:
+        """Set a mode by name (``GUIDED``, ``BRAKE``, ``HOLD``; PX4 ``OFFBOARD``, ``AUTO.LOITER``...).
 
-        self.wait_until(in_mode, timeout_s, f"heartbeat in mode {name}")
+        Waits for the heartbeat to show it (``pump`` runs while waiting: a lockstep driver advances time).
+        """
+        self.mode_number(name)  # unknown names fail before anything is sent
+        self.send_set_mode(name)
+        self.wait_until(lambda: self.in_mode(name), timeout_s, f"heartbeat in mode {name}", pump=pump)
 
     def arm(
         self, *, force: bool = False, pump: Callable[[], None] | None = None, timeout_s: float = 3.0
     ) -> None:
         """Arm (waits for the armed bit)."""
-        self.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (1, 21196 if force else 0), pump=pump)
-
-        def armed() -> bool:
-            if pump is not None:
-                pump()
-            return self.heartbeat is not None and self.heartbeat.armed
-
-        self.wait_until(armed, timeout_s, "armed heartbeat")
+        self.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (1, 21196 if force else 0))
+        self.wait_until(lambda: self.armed, timeout_s, "armed heartbeat", pump=pump)
 
     def disarm(self, *, force: bool = False) -> None:
         """Disarm."""
         self.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (0, 21196 if force else 0))
 
-    def takeoff(self, alt_m: float, *, pump: Callable[[], None] | None = None) -> None:
+    def takeoff(self, alt_m: float) -> None:
         """MAV_CMD_NAV_TAKEOFF to ``alt_m`` above home (ArduPilot semantics of param 7)."""
-        self.command_long(M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan, math.nan, alt_m), pump=pump)
+        self.command_long(M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan, math.nan, alt_m))
+
+    def run_prearm_checks(self) -> None:
+        """MAV_CMD_RUN_PREARM_CHECKS: the autopilot reports what fails as STATUSTEXT (best effort)."""
+        with contextlib.suppress(LinkError):
+            self.command_long(M.MAV_CMD_RUN_PREARM_CHECKS, (), retries=0)
 
     def advance(self, dt_s: float) -> None:
-        """Lockstep: ask a perimeter-sim vehicle to advance ``dt_s`` (non-blocking, see ``advance_done``)."""
+        """Lockstep (legacy form): ask a perimeter-sim vehicle to advance ``dt_s``; see ``advance_done``."""
         sysid, compid = self.target
         self.acks.pop(MAV_CMD_LOCKSTEP_ADVANCE, None)
         self.send(
             self.mav.command_long_encode(sysid, compid, MAV_CMD_LOCKSTEP_ADVANCE, 0, dt_s, 0, 0, 0, 0, 0, 0)
         )
 
+    def advance_to(self, target_ms: int, *, attempt: int = 0) -> None:
+        """Lockstep, exactly once: advance TO ``target_ms`` (a repeat is answered again, not stepped).
+
+        Carries the stamp of the last position target sent, so the vehicle refuses to move on without it.
+        """
+        sysid, compid = self.target
+        self.send(
+            self.mav.command_long_encode(
+                sysid,
+                compid,
+                MAV_CMD_LOCKSTEP_ADVANCE,
+                attempt % 256,
+                target_ms / 1000.0,
+                float(target_ms),
+                1.0,
+                float(self.setpoint_stamp_ms % STAMP_MOD),
+                0,
+                0,
+                0,
+            )
+        )
+
     def advance_done(self) -> bool:
         """True once the ACK of the last advance arrived (all of the interval's telemetry is in)."""
         return bool(self.acks.get(MAV_CMD_LOCKSTEP_ADVANCE))
 
+    def resend_last_setpoint(self) -> None:
+        """Send the last position target again (same stamp; re-encoded, so a signed link accepts it)."""
+        if self.last_setpoint is not None:
+            self.send(self.last_setpoint)
+
     # ----------------------------------------------------------------- setpoints
+    def _next_stamp(self) -> int:
+        """A ``time_boot_ms`` for the next target: ms since this link opened, strictly increasing."""
+        wall = int((self.clock() - self._t0) * 1000) % STAMP_MOD
+        self.setpoint_stamp_ms = max(wall, self.setpoint_stamp_ms + 1) % STAMP_MOD or 1
+        return self.setpoint_stamp_ms
+
     def send_local_setpoint(
         self,
         pos_ned_m: FloatArray | None,
@@ -569,7 +820,7 @@ class VehicleLink:
             mask |= IGNORE_YAW
         sysid, compid = self.target
         msg = self.mav.set_position_target_local_ned_encode(
-            int((self.clock() - self._t0) * 1000) & 0xFFFFFFFF,
+            self._next_stamp(),
             sysid,
             compid,
             M.MAV_FRAME_LOCAL_NED,
@@ -586,6 +837,7 @@ class VehicleLink:
             0.0 if yaw_rad is None else float(yaw_rad),
             0.0,
         )
+        self.last_setpoint = msg
         return self.send(msg)
 
     def send_global_setpoint(
@@ -598,7 +850,7 @@ class VehicleLink:
             mask |= IGNORE_VEL
         sysid, compid = self.target
         msg = self.mav.set_position_target_global_int_encode(
-            int((self.clock() - self._t0) * 1000) & 0xFFFFFFFF,
+            self._next_stamp(),
             sysid,
             compid,
             M.MAV_FRAME_GLOBAL_INT,
@@ -615,4 +867,5 @@ class VehicleLink:
             0.0,
             0.0,
         )
+        self.last_setpoint = msg
         return self.send(msg)
