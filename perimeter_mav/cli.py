@@ -120,8 +120,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _summary_lines(result: dict) -> list[str]:
     fo = result.get("first_order") or {}
     lines = []
-    if result.get("error"):
-        lines.append(f"game not finished: {result['error']}")
     winner = result.get("winner")
     if winner:
         lines.append(
@@ -142,6 +140,18 @@ def _summary_lines(result: dict) -> list[str]:
     return lines
 
 
+def _log(args: argparse.Namespace):  # -> Callable[[str], None]
+    """The event log on stdout (nothing with --quiet)."""
+    return (lambda _m: None) if args.quiet else (lambda m: print(m, flush=True))
+
+
+def _warn(args: argparse.Namespace):  # -> Callable[[str], None]
+    """Warnings and errors: in the log, or on stderr with --quiet (they are never silenced)."""
+    if args.quiet:
+        return lambda m: print(m, file=sys.stderr, flush=True)
+    return lambda m: print(m, flush=True)
+
+
 def _clock_args(args: argparse.Namespace) -> tuple[bool, float]:
     if args.lockstep:
         return True, 1.0
@@ -157,6 +167,11 @@ def _finish(args: argparse.Namespace, result: dict) -> int:
 
     if args.json:
         write_result(args.json, result)
+    if result.get("error"):
+        print(
+            f"perimeter-mav {args.command}: game not finished ({result.get('terminal_event')}): {result['error']}",
+            file=sys.stderr,
+        )
     for line in _summary_lines(result):
         print(line)
     if args.json:
@@ -216,7 +231,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             speedup=speedup,
             autopilot=args.autopilot,
             recorder=r,
-            log=(lambda _m: None) if args.quiet else (lambda m: print(m, flush=True)),
+            log=_log(args),
+            warn=_warn(args),
             defender_args=(f"--fdm={args.fdm}",),
             extra_sim_args=(f"--wind={args.wind}",) if args.wind else (),
         ),
@@ -267,7 +283,8 @@ def _cmd_play(args: argparse.Namespace) -> int:
             center=center,
             signing_key=args.signing_key,
             recorder=r,
-            log=(lambda _m: None) if args.quiet else (lambda m: print(m, flush=True)),
+            log=_log(args),
+            warn=_warn(args),
         ),
     )
     if args.rrd:

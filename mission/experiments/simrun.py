@@ -186,7 +186,7 @@ class TrajectoryRecorder:
         self.defender_pos_g_m.append([float(x) for x in data["defender_pos_g_m"]])
         self.intruder_pos_g_m.append([float(x) for x in data["intruder_pos_g_m"]])
 
-    def event(self, t_s: float, text: str) -> None:
+    def event(self, t_s: float, text: str, level: str = "info") -> None:
         """Not needed."""
 
     def close(self) -> None:

@@ -54,6 +54,7 @@ def play_on_links(
     lockstep: bool,
     recorder: Recorder | None = None,
     log: Callable[[str], None] = print,
+    warn: Callable[[str], None] | None = None,
     center: tuple[float, float, float] | None = None,
     signing_key: str | None = None,
 ) -> dict[str, Any]:
@@ -65,7 +66,7 @@ def play_on_links(
         d.close()
         raise
     try:
-        runner = GameRunner(s, d, a, lockstep=lockstep, recorder=recorder, log=log, center=center)
+        runner = GameRunner(s, d, a, lockstep=lockstep, recorder=recorder, log=log, warn=warn, center=center)
         result = runner.run()
         result["defender_url"], result["intruder_url"] = defender_url, intruder_url
         return result
@@ -83,6 +84,7 @@ def run_sim_game(
     intruder_autopilot: str | None = None,
     recorder: Recorder | None = None,
     log: Callable[[str], None] = print,
+    warn: Callable[[str], None] | None = None,
     extra_sim_args: tuple[str, ...] = (),
     defender_args: tuple[str, ...] = (),
     intruder_args: tuple[str, ...] = (),
@@ -127,7 +129,7 @@ def run_sim_game(
         log(
             f"vehicles up: defender {dp.url}, intruder {ap.url} ({'lockstep' if lockstep else f'x{speedup:g}'})"
         )
-        result = play_on_links(s, dp.url, ap.url, lockstep=lockstep, recorder=recorder, log=log)
+        result = play_on_links(s, dp.url, ap.url, lockstep=lockstep, recorder=recorder, log=log, warn=warn)
         result["autopilot"] = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
         result["vehicles"] = {"defender": dp.ready_line, "intruder": ap.ready_line}
         return result

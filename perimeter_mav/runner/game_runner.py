@@ -1,13 +1,24 @@
 """Plays one game over two MAVLink links: start procedure, cross-feedback loop, terminal event, results.
 
 The same code flies the project's own ``perimeter-sim`` vehicles (realtime or lockstep), ArduPilot
-(Copter defender, Rover intruder, GUIDED) and PX4 (OFFBOARD).
+(Copter defender, Rover intruder, GUIDED) and PX4 (OFFBOARD). What differs between autopilots comes from
+each vehicle's :class:`~perimeter_mav.link.profiles.AutopilotProfile`; the runner never branches on the
+flavour.
 
-Lockstep: with ``lockstep=True`` the runner owns time. Each tick it asks both vehicles to advance one loop
-period (MAV_CMD_USER_1, see docs/sim-mavlink.md), waits until both have acknowledged (all of the period's
-telemetry has arrived by then), pairs their states, decides, and sends the setpoints; the vehicles apply
-them at the same sim instant. Realtime: a tick runs when a new state has arrived and a loop period has
-passed since the last tick.
+Start: wait until both autopilots are ready (their own pre-arm verdict, an EKF origin, a position), with a
+progress line and, on timeout, the autopilot's own words; enter the guided mode (PX4: with setpoints already
+streaming), arm, take off (ArduCopter: NAV_TAKEOFF and no target until the climb is done), fly both to
+their start points. A command whose ACK was lost is judged by the vehicle's state, not by its retry's
+answer. From arming on, the :class:`~perimeter_mav.runner.supervision.Supervisor` watches both vehicles: an
+unexpected disarm or mode change ends the game (``vehicle_disarmed`` / ``mode_changed``), the other
+vehicle is held, the result is written. Every STATUSTEXT goes into the event log.
+
+Time. Lockstep (``lockstep=True``): the runner owns time through a
+:class:`~perimeter_mav.link.lockstep.LockstepDriver` (exactly once over a lossy link); each tick both
+vehicles advance one loop period, the runner decides as soon as both positions stamped at the end of the
+period are in, and the setpoints apply at the same sim instant. Realtime: the loop ticks on its own clock,
+which runs at the vehicles' rate (their speed-up, estimated from TIMESYNC), whatever arrives or not; the
+game clock starts when the game starts, and a state's age is measured on the vehicle's own clock.
 """
 
 from __future__ import annotations
@@ -34,10 +45,19 @@ from perimeter_mav.game.pointgame import (
     play_point_game,
 )
 from perimeter_mav.geo import GeoOrigin
+from perimeter_mav.link.errors import (
+    CommandRefusedError,
+    CommandTimeoutError,
+    LinkError,
+    LinkLostError,
+)
 from perimeter_mav.link.frames import GameFrameMap
-from perimeter_mav.link.vehicle_link import LinkError, LinkLostError, VehicleLink
+from perimeter_mav.link.lockstep import LockstepDriver
+from perimeter_mav.link.profiles import AutopilotProfile, UnsupportedAutopilotError, profile_for
+from perimeter_mav.link.vehicle_link import StatusText, VehicleLink
 from perimeter_mav.mavwire import mavlink2 as M
 from perimeter_mav.runner.scenario import Scenario
+from perimeter_mav.runner.supervision import SupervisionError, Supervisor
 from perimeter_mav.strategy import Command, GameParams, Observation, make_strategy
 from perimeter_mav.telemetry.base import NullRecorder, Recorder
 
@@ -45,8 +65,13 @@ FloatArray = NDArray[np.float64]
 
 
 LOCKSTEP_SPIN_S = 0.002  # lockstep: busy-poll this long for the fresh states before blocking in select
-LOCKSTEP_TIMEOUT_S = 5.0  # a lockstep vehicle that does not answer an advance within this is lost
 RADIAL_GAIN_PER_S = 1.0  # velocity mode: m/s of correction per metre off the hemisphere / flight level
+HEARTBEAT_HZ = 5.0  # asked of each vehicle (best effort): a disarm or mode change is seen within 0.2 s
+PROGRESS_EVERY_S = 5.0  # readiness wait: a progress line this often
+PREARM_ASK_EVERY_S = 10.0  # readiness wait: MAV_CMD_RUN_PREARM_CHECKS this often (the autopilot says why)
+JUDGE_WAIT_S = 2.0  # a command whose retry was refused: how long the vehicle's state may take to show it
+TAKEOFF_TOLERANCE_M = 0.3  # the climb is done within this of the takeoff altitude (or 5 % of it)
+WARNING_SEVERITY = 4  # MAV_SEVERITY_WARNING: STATUSTEXTs this severe or worse also go to the console
 
 
 class FenceError(RuntimeError):
@@ -63,11 +88,12 @@ class LoopStats:
 
     ticks: int = 0
     latency_us: list[float] = field(default_factory=list)  # newer state's arrival -> last setpoint sent
-    state_age_ms: list[float] = field(default_factory=list)  # age of the older state at decision time
+    state_age_ms: list[float] = field(default_factory=list)  # age of the older state, on the vehicle clock
     skew_ms: list[float] = field(default_factory=list)  # |t_vehicle_D - t_vehicle_A| of the pair
     wall_start_s: float = 0.0
     wall_end_s: float = 0.0
     t_game_s: float = 0.0
+    lockstep_repeats: int = 0
 
     def summary(self) -> dict[str, float | int | None]:
         """The loop statistics of the result JSON."""
@@ -88,6 +114,7 @@ class LoopStats:
             "setpoint_age_ms_median": statistics.median(self.state_age_ms) if self.state_age_ms else None,
             "setpoint_age_ms_max": max(self.state_age_ms) if self.state_age_ms else None,
             "state_skew_ms_max": max(self.skew_ms) if self.skew_ms else None,
+            "lockstep_repeats": self.lockstep_repeats,
         }
 
 
@@ -95,8 +122,14 @@ class LoopStats:
 class _Agent:
     role: str
     link: VehicleLink
+    is_air: bool
     frame: GameFrameMap | None = None
-    is_air: bool = True
+    profile: AutopilotProfile | None = None
+
+    @property
+    def p(self) -> AutopilotProfile:
+        assert self.profile is not None, "profile known after connect()"
+        return self.profile
 
 
 class GameRunner:
@@ -111,15 +144,23 @@ class GameRunner:
         lockstep: bool = False,
         recorder: Recorder | None = None,
         log: Callable[[str], None] = print,
+        warn: Callable[[str], None] | None = None,
         center: tuple[float, float, float] | None = None,
     ) -> None:
+        """Set up both players; nothing is sent before :meth:`run`.
+
+        ``log`` gets the event log line by line; ``warn`` (default ``log``) what must be seen even when the
+        log is quiet: warnings and errors, the vehicles' STATUSTEXTs of WARNING and worse.
+        """
         self.s = scenario
         self.lockstep = lockstep
         self.rec: Recorder = recorder or NullRecorder()
         self.log = log
+        self.warn = warn or log
         self.center = GeoOrigin(*(center or scenario.center))
-        self.d = _Agent("defender", defender)
+        self.d = _Agent("defender", defender, is_air=True)
         self.a = _Agent("intruder", intruder, is_air=scenario.intruder_vehicle == "quad")
+        self.agents = (self.d, self.a)
         self.stats = LoopStats()
         self.t_game_s = 0.0
         self.sim_time_s = 0.0
@@ -136,17 +177,43 @@ class GameRunner:
         self.params = params
         self.defender_strategy = make_strategy("defender", scenario.defender_strategy, params)
         self.intruder_strategy = make_strategy("intruder", scenario.intruder_strategy, params)
-        self._last_hb_s = 0.0
+        self.supervisor = Supervisor()
+        self.driver = LockstepDriver([defender, intruder]) if lockstep else None
+        self._dt_ms = round(scenario.dt_s * 1000.0)
         # Setpoints re-sent on every step while the start procedure blocks (PX4 leaves OFFBOARD after
         # COM_OF_LOSS_T without them, ArduPilot's velocity targets time out).
         self._stream: dict[str, FloatArray] = {}
-        self._advance_in_flight = False
+        self._stream_sent_s = 0.0
         self._telemetry_hz = 50.0
         self.spin_s = LOCKSTEP_SPIN_S
         self._restore: list[tuple[_Agent, str, float]] = []
+        self._last_hb_s = -math.inf  # GCS heartbeats: wall time (realtime) or sim time (lockstep)
+        # realtime loop clock: vehicle seconds per wall second, and where the loop clock stood
+        self._rate = 1.0
+        self._clock_wall_s = time.monotonic()
         self._sel = selectors.DefaultSelector()
-        for link in (defender, intruder):
-            self._sel.register(link.fileno(), selectors.EVENT_READ)
+        for agent in self.agents:
+            agent.link.on_statustext = self._on_statustext
+            agent.link.keepalive = None if lockstep else self._keepalive
+            self.supervisor.watch(agent.role, agent.link)
+            self._sel.register(agent.link.fileno(), selectors.EVENT_READ)
+
+    # ----------------------------------------------------------------- events
+    def _event(self, text: str, level: str = "info") -> None:
+        self.events.append({"t_s": round(self.sim_time_s, 6), "text": text, "level": level})
+        self.rec.event(self.sim_time_s, text, level)
+        line = f"[{self.sim_time_s:8.2f} s] {text}"
+        if level in ("warning", "error", "critical", "alert", "emergency"):
+            self.warn(line)
+        else:
+            self.log(line)
+
+    def _agent_of(self, link: VehicleLink) -> _Agent:
+        return self.d if link is self.d.link else self.a
+
+    def _on_statustext(self, link: VehicleLink, st: StatusText) -> None:
+        level = st.level if st.severity <= WARNING_SEVERITY else "info"
+        self._event(f"{self._agent_of(link).role} says: {st.text}", level)
 
     # ----------------------------------------------------------------- time
     def _wait_any(self, timeout_s: float, *, until_position: bool = False) -> None:
@@ -156,90 +223,91 @@ class GameRunner:
         self.d.link.pump(until_position=until_position)
         self.a.link.pump(until_position=until_position)
 
-    def _collect_acks(self) -> None:
-        """Wait for the ACKs of the advance in flight (lockstep)."""
+    def _lockstep_step(self, fresh_states: bool) -> None:
+        driver = self.driver
+        assert driver is not None
+        while driver.in_flight:  # the previous interval must be whole before time moves on
+            if not driver.poll():
+                self._wait_any(0.005)
+        self.stats.lockstep_repeats = driver.repeats
+        driver.begin(self._dt_ms)
         links = (self.d.link, self.a.link)
-        deadline = time.monotonic() + LOCKSTEP_TIMEOUT_S
-        while not all(link.advance_done() for link in links):
-            if time.monotonic() > deadline:
-                silent = [lk.name for lk in links if not lk.advance_done()]
-                raise LinkLostError(
-                    f"{', '.join(silent)}: no answer to the lockstep advance within {LOCKSTEP_TIMEOUT_S:g} s"
-                )
-            self._wait_any(0.05)
-        self._advance_in_flight = False
+        targets = [driver.pending_target_ms(lk) or 0 for lk in links]
+
+        def fresh() -> bool:
+            return all(
+                lk.local is not None and lk.local.t_vehicle_s * 1000.0 >= t - 0.5
+                for lk, t in zip(links, targets, strict=True)
+            )
+
+        spin_until = time.monotonic() + self.spin_s
+        while True:
+            if fresh_states and fresh():
+                break
+            if driver.poll():
+                break
+            # Poll without sleeping for a moment (a process woken from select decides on cold caches),
+            # then block briefly.
+            self._wait_any(0.0 if time.monotonic() < spin_until else 0.005, until_position=fresh_states)
+        self.sim_time_s = max(self.sim_time_s, min(targets) / 1000.0)
+
+    def _clock_rate(self) -> float:
+        """Vehicle seconds per wall second: the defender's clock rate, else the intruder's, else 1."""
+        for agent in self.agents:
+            if agent.link.clock_sync.ready and len(agent.link.clock_sync._samples) >= 2:
+                return agent.link.clock_sync.rate()
+        return 1.0
+
+    def _realtime_step(self) -> None:
+        """Wait one loop period on the loop's own clock (running at the vehicles' rate)."""
+        self._rate = self._clock_rate()
+        due = self._clock_wall_s + self.s.dt_s / self._rate
+        while True:
+            now = time.monotonic()
+            if now >= due:
+                break
+            self._wait_any(min(due - now, 0.005))
+            self._service()
+        # sim time by the loop's clock; if the CPU fell far behind, slip instead of bursting
+        self.sim_time_s += self.s.dt_s
+        self._clock_wall_s = due if now - due < 0.5 else now
 
     def step(self, *, fresh_states: bool = False) -> None:
-        """Let time pass by one loop period: lockstep advance of both, or wait for realtime data.
+        """Let time pass by one loop period: lockstep advance of both, or one realtime loop period.
 
-        Lockstep: asks both vehicles to advance and, by default, waits for both acknowledgements (all of
-        the period's telemetry is in). With ``fresh_states`` it returns as soon as both vehicles' positions
-        stamped at the end of the period have arrived (the game loop decides then; the acknowledgements are
-        collected before the next advance).
+        Lockstep: waits until both vehicles have answered the previous advance, asks both to advance and,
+        with ``fresh_states``, returns as soon as both positions stamped at the end of the period are in
+        (the game loop decides then); otherwise once the whole period's telemetry is in.
         """
-        links = (self.d.link, self.a.link)
         if self.lockstep:
-            if self._advance_in_flight:
-                self._collect_acks()
-            for link in links:
-                link.advance(self.s.dt_s)
-            self._advance_in_flight = True
-            self.sim_time_s += self.s.dt_s
-            if fresh_states:
-                deadline = time.monotonic() + LOCKSTEP_TIMEOUT_S
-                t_end = [lk.local.t_vehicle_s + self.s.dt_s - 0.5e-3 if lk.local else 0.0 for lk in links]
-
-                def fresh() -> bool:
-                    return all(
-                        lk.local is not None and lk.local.t_vehicle_s >= t
-                        for lk, t in zip(links, t_end, strict=True)
-                    )
-
-                spin_until = time.monotonic() + self.spin_s
-                while not fresh():
-                    if all(lk.advance_done() for lk in links):
-                        break  # the period's telemetry is all in (stream not aligned): use the latest
-                    now = time.monotonic()
-                    if now > deadline:
-                        raise LinkLostError("no positions after the lockstep advance within 5 s")
-                    # Poll without sleeping for a moment (a process woken from select decides on cold
-                    # caches), then block.
-                    self._wait_any(0.0 if now < spin_until else 0.05, until_position=True)
-            else:
-                self._collect_acks()
+            self._lockstep_step(fresh_states)
         else:
-            # Realtime: the vehicles own the clock (possibly sped up); a tick is due when the defender's
-            # own time has advanced one loop period. Without fresh telemetry, fall back to wall time.
-            link = self.d.link
-            start_vehicle_t = link.local.t_vehicle_s if link.local is not None else None
-            end = time.monotonic() + self.s.dt_s
-            while True:
-                now_t = link.local.t_vehicle_s if link.local is not None else None
-                if start_vehicle_t is not None and now_t is not None:
-                    # within half a telemetry sample of one loop period: ticks average the loop rate
-                    if now_t - start_vehicle_t >= self.s.dt_s - 0.5 / self._telemetry_hz:
-                        self.sim_time_s += now_t - start_vehicle_t
-                        break
-                elif time.monotonic() >= end:
-                    self.sim_time_s += self.s.dt_s
-                    break
-                if time.monotonic() > end + link.link_timeout_s:
-                    break  # check_alive below names the silent vehicle
-                self._wait_any(0.005)
-        for role, pos in self._stream.items():
-            self.send_setpoint(self.d if role == "defender" else self.a, pos)
-        now = time.monotonic()
-        if now - self._last_hb_s >= 1.0:
-            for link in links:
-                link.send_gcs_heartbeat()
-            self._last_hb_s = now
-        for link in links:
-            link.check_alive()
+            self._realtime_step()
+        self._service(force_stream=True)
+        for agent in self.agents:
+            agent.link.check_alive()
+        self.supervisor.check()
 
-    def _event(self, text: str) -> None:
-        self.events.append({"t_s": round(self.sim_time_s, 6), "text": text})
-        self.rec.event(self.sim_time_s, text)
-        self.log(f"[{self.sim_time_s:8.2f} s] {text}")
+    def _service(self, *, force_stream: bool = False) -> None:
+        """Keep what must keep flowing: stream setpoints, GCS heartbeats (1 Hz) and TIMESYNC requests."""
+        now = time.monotonic()
+        if self._stream and (force_stream or now - self._stream_sent_s >= self.s.dt_s):
+            for role, pos in self._stream.items():
+                self.send_setpoint(self.d if role == "defender" else self.a, pos)
+            self._stream_sent_s = now
+        clock = self.sim_time_s if self.lockstep else now
+        if clock - self._last_hb_s >= 1.0:
+            for agent in self.agents:
+                agent.link.send_gcs_heartbeat()
+                if not self.lockstep:
+                    agent.link.send_timesync()
+            self._last_hb_s = clock
+
+    def _keepalive(self) -> None:
+        """Realtime, while a command waits for its answer: streams and heartbeats go on, both links read."""
+        self._wait_any(0.0)
+        self._service()
+        self.supervisor.check()
 
     # ----------------------------------------------------------------- positions
     def pos_g(self, agent: _Agent) -> FloatArray:
@@ -249,7 +317,7 @@ class GameRunner:
 
     def _check_fence(self, role: str, pos_g_m: FloatArray) -> None:
         horizontal = math.hypot(float(pos_g_m[0]), float(pos_g_m[1]))
-        if horizontal > self.s.fence_radius or pos_g_m[2] > self.s.fence_altitude:
+        if not (horizontal <= self.s.fence_radius and pos_g_m[2] <= self.s.fence_altitude):
             raise FenceError(
                 f"{role} setpoint {np.round(pos_g_m, 2).tolist()} is outside the fence "
                 f"(radius {self.s.fence_radius:g} m, altitude {self.s.fence_altitude:g} m): aborted, both holding"
@@ -270,26 +338,39 @@ class GameRunner:
             return agent.link.send_global_setpoint(lat, lon, alt, vel_ned)
         return agent.link.send_local_setpoint(agent.frame.game_to_ned(pos_g_m), vel_ned)
 
-    # ----------------------------------------------------------------- start procedure
+    # ----------------------------------------------------------------- connect
     def connect(self) -> None:
-        """Heartbeats, flavours, telemetry rates, origins and frame maps of both vehicles."""
-        for agent in (self.d, self.a):
+        """Heartbeats, profiles, telemetry rates, clocks of both vehicles."""
+        if self.driver is not None:
+            self.driver.sync()
+        for agent in self.agents:
             hb = agent.link.connect(10.0, pump=self.step if self.lockstep else None)
+            try:
+                agent.profile = profile_for(hb.autopilot, hb.mav_type)
+            except UnsupportedAutopilotError as exc:
+                raise GameAbortedError(f"{agent.role}: {exc}") from None
+            if agent.p.is_air != agent.is_air:
+                want = "an air vehicle" if agent.is_air else "a ground vehicle"
+                raise GameAbortedError(
+                    f"{agent.role}: {agent.link.endpoint} is a {agent.p.key}, the scenario needs {want}"
+                    + (" ([intruder] vehicle)" if agent is self.a else "")
+                )
             self._event(
-                f"{agent.role}: {agent.link.flavour} sysid {hb.sysid} comp {hb.compid} "
-                f"({'rover' if agent.link.is_rover else 'air'}) in {agent.link.mode_name}"
+                f"{agent.role}: {agent.p.key} sysid {hb.sysid} comp {hb.compid} in {agent.link.mode_name}"
             )
         # Lockstep: positions at the loop rate, aligned with the end of each advance; realtime: faster than
         # the loop so that a fresh state is always near.
         rate = self.s.loop_rate_hz if self.lockstep else max(self.s.loop_rate_hz * 2.0, 50.0)
         self._telemetry_hz = rate
-        for agent in (self.d, self.a):
+        for agent in self.agents:
             link = agent.link
-            pump = self.step if self.lockstep else None
             # What the game needs, at the rates it needs; the rest of the default streams slowed to 2 Hz
             # on this link (less to decode between a state's arrival and the decision).
-            link.request_interval(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, rate, pump=pump)
-            link.request_interval(M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 10.0, pump=pump)
+            link.request_interval(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, rate)
+            link.request_interval(M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 10.0)
+            link.request_interval(M.MAVLINK_MSG_ID_HEARTBEAT, HEARTBEAT_HZ, required=False)
+            for msg_id in (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE):
+                link.request_interval(msg_id, 2.0, required=False)
             for msg_id in (
                 M.MAVLINK_MSG_ID_ATTITUDE,
                 M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
@@ -298,23 +379,72 @@ class GameRunner:
                 M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
                 M.MAVLINK_MSG_ID_VFR_HUD,
             ):
-                link.request_interval(msg_id, 2.0, required=False, pump=pump)
-            for msg_id in (M.MAVLINK_MSG_ID_HOME_POSITION, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN):
-                # not every autopilot answers both; one of them is enough
-                with contextlib.suppress(LinkError):
-                    link.request_message(msg_id, pump=pump)
+                link.request_interval(msg_id, 2.0, required=False)
+            self._request_origin(link)
+            if not self.lockstep:
+                for _ in range(3):
+                    link.send_timesync()
 
-            def located(lk: VehicleLink = link, pump: Callable[[], None] | None = pump) -> bool:
-                if pump is not None:
-                    pump()
-                return bool((lk.home or lk.origin_geo) and lk.local)
+    def _request_origin(self, link: VehicleLink) -> None:
+        for msg_id in (M.MAVLINK_MSG_ID_HOME_POSITION, M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN):
+            # not every autopilot answers both (and none before its EKF has an origin); one is enough
+            with contextlib.suppress(LinkError):
+                link.request_message(msg_id)
 
-            link.wait_until(located, 10.0, "HOME_POSITION / GPS_GLOBAL_ORIGIN and LOCAL_POSITION_NED")
-            agent.frame = GameFrameMap(self.center, link.geo_origin())
+    def _not_ready(self, agent: _Agent) -> list[str]:
+        """What keeps a vehicle from being armed, in the autopilot's words where it gives them."""
+        link = agent.link
+        missing = []
+        if link.local is None:
+            missing.append("no LOCAL_POSITION_NED yet")
+        if link.home is None and link.origin_geo is None:
+            missing.append("no EKF origin (GPS_GLOBAL_ORIGIN / HOME_POSITION) yet")
+        if link.sys_status is not None and link.sys_status.prearm_ok is False:
+            said = next((st for st in reversed(link.statustexts) if agent.p.is_prearm_text(st.text)), None)
+            missing.append(f'pre-arm checks failing: "{said.text}"' if said else "pre-arm checks failing")
+        return missing
+
+    def wait_ready(self) -> None:
+        """Wait until both autopilots are ready to arm (see :meth:`_not_ready`), saying what is missing."""
+        t_start = self.sim_time_s
+        wall_start = time.monotonic()
+        next_progress = next_ask = next_origin = 0.0
+        while True:
+            waiting = {agent.role: self._not_ready(agent) for agent in self.agents}
+            waiting = {role: why for role, why in waiting.items() if why}
+            if not waiting:
+                break
+            elapsed = self.sim_time_s - t_start if self.lockstep else time.monotonic() - wall_start
+            if elapsed >= next_origin:
+                for agent in self.agents:
+                    if agent.role in waiting and agent.link.home is None and agent.link.origin_geo is None:
+                        self._request_origin(agent.link)
+                next_origin = elapsed + 2.0
+            if elapsed >= next_ask and elapsed > 1.0:
+                for agent in self.agents:
+                    if agent.role in waiting and any("pre-arm" in w for w in waiting[agent.role]):
+                        agent.link.run_prearm_checks()
+                next_ask = elapsed + PREARM_ASK_EVERY_S
+            if elapsed >= next_progress and elapsed > 0.5:
+                for role, why in waiting.items():
+                    self._event(
+                        f"{role}: waiting for the autopilot to be ready ({elapsed:.0f} s): {'; '.join(why)}"
+                    )
+                next_progress = elapsed + PROGRESS_EVERY_S
+            if elapsed > self.s.ready_timeout_s:
+                raise GameAbortedError(
+                    "not ready to arm after "
+                    f"{self.s.ready_timeout_s:g} s: "
+                    + "; ".join(f"{role}: {', '.join(why)}" for role, why in waiting.items())
+                )
+            self.step()
+        for agent in self.agents:
+            agent.frame = GameFrameMap(self.center, agent.link.geo_origin())
             self._event(
-                f"{agent.role}: local origin at {np.round(agent.frame.b, 3).tolist()} m in the game frame"
+                f"{agent.role}: ready; local origin at {np.round(agent.frame.b, 3).tolist()} m in the game frame"
             )
 
+    # ----------------------------------------------------------------- start procedure
     def start_points(self) -> tuple[FloatArray, FloatArray]:
         """Game-frame start points from z0 and R (defender at azimuth 0)."""
         s = self.s
@@ -324,118 +454,196 @@ class GameRunner:
             a0[2] = s.intruder_altitude_m
         return d0, a0
 
-    def _hold_mode(self, link: VehicleLink) -> str:
-        if link.flavour == "px4":
-            return "AUTO.LOITER"
-        return "HOLD" if link.is_rover else "BRAKE"
+    def _wait_state(self, achieved: Callable[[], bool], timeout_s: float) -> bool:
+        """Step until ``achieved()`` (True) or ``timeout_s`` of loop time passes (False)."""
+        end = self.sim_time_s + timeout_s
+        while not achieved():
+            if self.sim_time_s >= end:
+                return False
+            self.step()
+        return True
+
+    def _judged(
+        self, agent: _Agent, what: str, send: Callable[[], None], achieved: Callable[[], bool]
+    ) -> None:
+        """Send a command; if it is refused or unanswered, let the vehicle's state decide.
+
+        A lost ACK makes the link retry, and a real autopilot refuses some retries of a command that did
+        work (ArduPilot: arming an armed vehicle, a takeoff while already climbing). So a refusal or a
+        timeout counts as success when the vehicle shows the effect within ``JUDGE_WAIT_S``.
+        """
+        try:
+            send()
+        except (CommandRefusedError, CommandTimeoutError) as exc:
+            if achieved() or self._wait_state(achieved, JUDGE_WAIT_S):
+                self._event(
+                    f"{agent.role}: {what}: {exc}; the vehicle shows it done (its ACK was lost)", "warning"
+                )
+                return
+            raise
+
+    def _enter_mode(self, agent: _Agent, mode: str) -> None:
+        """Switch mode (judged by the heartbeat), telling the supervisor first."""
+        link = agent.link
+        self.supervisor.allow_mode(agent.role, mode)
+        self._judged(agent, f"mode {mode}", lambda: link.send_set_mode(mode), lambda: link.in_mode(mode))
+        if not link.wait_until(lambda: link.in_mode(mode), 3.0, f"heartbeat in mode {mode}", pump=self._pump):
+            raise GameAbortedError(f"{agent.role}: mode {mode} accepted but never shown")
+        self.supervisor.expect(agent.role, modes={mode})
+
+    def _pump(self) -> None:
+        self.step()
+
+    def _arm(self, agent: _Agent) -> None:
+        link = agent.link
+        self._judged(
+            agent,
+            "arming",
+            lambda: link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0)),
+            lambda: link.armed,
+        )
+        link.wait_until(lambda: link.armed, 3.0, "armed heartbeat", pump=self._pump)
+        self.supervisor.expect(agent.role, armed=True)
+
+    def _takeoff_alt(self, agent: _Agent) -> float:
+        return self.s.takeoff_altitude_m if agent is self.d else self.s.intruder_altitude_m
+
+    def _altitude(self, agent: _Agent) -> float:
+        return -float(agent.link.local.pos_ned_m[2]) if agent.link.local is not None else 0.0
+
+    def _take_off(self, agent: _Agent) -> None:
+        """NAV_TAKEOFF (judged by the climb itself)."""
+        link = agent.link
+        alt = self._takeoff_alt(agent)
+        ground = self._altitude(agent)
+
+        def climbing() -> bool:
+            rising = link.local is not None and float(link.local.vel_ned_mps[2]) < -0.2
+            return rising or self._altitude(agent) > ground + 0.3 or link.landed_state in (2, 3)
+
+        self._judged(agent, f"takeoff to {alt:g} m", lambda: link.takeoff(alt), climbing)
+        self._event(f"{agent.role}: taking off to {alt:g} m (no setpoint until the climb is done)")
 
     def bring_to_start(self) -> None:
-        """Arm, take off (air vehicles), fly both to their start points and hold there."""
+        """Ready, arm, take off (air vehicles), fly both to their start points and hold there."""
+        self.wait_ready()
         d0, a0 = self.start_points()
-        pump = self.step
-        for agent, _goal in ((self.d, d0), (self.a, a0)):
-            link = agent.link
-            here = self.pos_g(agent)
-            if link.flavour == "px4":
-                self._stream[agent.role] = here  # PX4 wants setpoints streaming before OFFBOARD
+        goals = {"defender": d0, "intruder": a0}
+        for agent in self.agents:
+            link, p = agent.link, agent.p
+            if p.stream_before_guided:
+                # PX4 accepts OFFBOARD only while setpoints stream (> 2 Hz): one second of them first
+                self._stream[agent.role] = self.pos_g(agent)
                 for _ in range(max(int(1.0 / self.s.dt_s), 5)):
-                    pump()
-                link.set_mode("OFFBOARD", pump=pump)
-                link.arm(pump=pump)
-            else:
-                link.set_mode("GUIDED", pump=pump)
-                link.arm(pump=pump)
-                if agent.is_air:
-                    alt = self.s.takeoff_altitude_m if agent is self.d else self.s.intruder_altitude_m
-                    link.takeoff(alt, pump=pump)
+                    self.step()
+            self._enter_mode(agent, p.guided_mode)
+            self._arm(agent)
+            if p.takeoff == "command" and agent.is_air:
+                self._stream.pop(agent.role, None)
+                self._take_off(agent)
             self._event(f"{agent.role}: armed in {link.mode_name}")
         self._stream.clear()
-        # Climb first (air vehicles), then go to the start points.
         deadline = self.sim_time_s + self.s.start_timeout_s
-        climb_d = self.pos_g(self.d).copy()
-        climb_d[2] = max(self.s.takeoff_altitude_m, 0.5)
-        phase = "climb"
+        # Climb first (air vehicles), then go to the start points. A vehicle that took off by command gets
+        # no setpoint before it has reached its takeoff altitude.
+        climbing = {agent.role for agent in self.agents if agent.is_air}
+        for agent in self.agents:
+            if agent.role in climbing and agent.p.takeoff == "setpoint":
+                here = self.pos_g(agent)
+                self._stream[agent.role] = np.array([here[0], here[1], max(self._takeoff_alt(agent), 0.5)])
         while True:
-            pd = self.pos_g(self.d)
-            pa = self.pos_g(self.a)
-            if phase == "climb":
-                self.send_setpoint(self.d, climb_d)
-                self.send_setpoint(self.a, a0 if not self.a.is_air else np.array([pa[0], pa[1], a0[2]]))
-                if pd[2] > climb_d[2] - 0.3:
-                    phase = "transit"
-            else:
-                self.send_setpoint(self.d, d0)
-                self.send_setpoint(self.a, a0)
-                vd = np.linalg.norm(self.d.link.local.vel_ned_mps) if self.d.link.local else 1.0
-                va = np.linalg.norm(self.a.link.local.vel_ned_mps) if self.a.link.local else 1.0
-                ed = np.linalg.norm(pd - d0)
-                ea = np.linalg.norm((pa - a0)[:2])
+            for agent in self.agents:
+                if agent.role in climbing:
+                    alt = self._takeoff_alt(agent)
+                    if self._altitude(agent) >= alt - max(TAKEOFF_TOLERANCE_M, 0.05 * alt):
+                        climbing.discard(agent.role)
+                        self._stream.pop(agent.role, None)
+                        self._event(f"{agent.role}: climb done at {self._altitude(agent):.2f} m")
+                else:
+                    self._stream[agent.role] = goals[agent.role]
+            if not climbing:
+                pd, pa = self.pos_g(self.d), self.pos_g(self.a)
+                vd = float(np.linalg.norm(self.d.link.local.vel_ned_mps)) if self.d.link.local else 1.0
+                va = float(np.linalg.norm(self.a.link.local.vel_ned_mps)) if self.a.link.local else 1.0
+                ed = float(np.linalg.norm(pd - d0))
+                ea = float(np.linalg.norm((pa - a0)[:2]))
                 if ed < self.s.start_tolerance_m and ea < self.s.start_tolerance_m and vd < 0.2 and va < 0.2:
                     self._event(f"both at start: defender error {ed:.3f} m, intruder error {ea:.3f} m")
+                    self._stream.clear()
                     return
             if self.sim_time_s > deadline:
+                self._stream.clear()
+                pd, pa = self.pos_g(self.d), self.pos_g(self.a)
+                late = [a.role for a in self.agents if a.role in climbing]
+                what = (
+                    f"the {' and '.join(late)} did not finish the climb"
+                    if late
+                    else "not at the start points"
+                )
                 raise GameAbortedError(
-                    f"vehicles did not reach their start points within {self.s.start_timeout_s:g} s "
+                    f"{what} within {self.s.start_timeout_s:g} s "
                     f"(defender {np.round(pd, 2).tolist()} -> {np.round(d0, 2).tolist()}, "
-                    f"intruder {np.round(pa, 2).tolist()} -> {np.round(a0, 2).tolist()})"
+                    f"intruder {np.round(pa, 2).tolist()} -> {np.round(a0, 2).tolist()}, "
+                    f"defender landed_state {self.d.link.landed_state})"
                 )
             self.step()
 
-    def _speed_params(self, agent: _Agent, speed_mps: float) -> dict[str, float]:
-        """The autopilot parameters that cap an agent's speed at ``speed_mps`` (their own units)."""
-        link = agent.link
-        if link.flavour == "px4":
-            if link.is_rover:
-                return {"RO_SPEED_LIM": speed_mps}
-            return {"MPC_XY_VEL_MAX": speed_mps, "MPC_Z_VEL_MAX_UP": speed_mps, "MPC_Z_VEL_MAX_DN": speed_mps}
-        if link.is_rover:
-            return {"CRUISE_SPEED": speed_mps, "WP_SPEED": speed_mps}
-        cms = speed_mps * 100.0
-        return {"WPNAV_SPEED": cms, "WPNAV_SPEED_UP": cms, "WPNAV_SPEED_DN": cms}
+    def _set_for_game(self, agent: _Agent, values: dict[str, float], why: str) -> None:
+        """Set autopilot parameters for the game, remembering the old values (restored afterwards)."""
+        done = []
+        for name, value in values.items():
+            try:
+                old = agent.link.get_param(name)
+                agent.link.set_param(name, value)
+            except LinkError:
+                continue  # this autopilot does not have that parameter
+            self._restore.append((agent, name, old))
+            done.append(f"{name}={value:g}")
+        if done:
+            self._event(f"{agent.role}: {why} ({', '.join(done)})")
 
     def apply_speed_limits(self) -> None:
         """Carrot mode: cap each vehicle at its player's speed, remembering the old values."""
-        pump = self.step if self.lockstep else None
         for agent, speed in ((self.d, self.s.defender_speed_mps), (self.a, self.s.intruder_speed_mps)):
-            for name, value in self._speed_params(agent, speed).items():
-                try:
-                    old = agent.link.get_param(name, pump=pump)
-                    agent.link.set_param(name, value, pump=pump)
-                except LinkError:
-                    continue  # this autopilot does not have that parameter
-                self._restore.append((agent, name, old))
-            self._event(f"{agent.role}: speed limited to {speed:g} m/s for the game")
+            self._set_for_game(
+                agent, agent.p.speed_limits(speed), f"speed limited to {speed:g} m/s for the game"
+            )
+
+    def apply_gcs_failsafe(self) -> None:
+        """Arm each autopilot's own link-loss failsafe for the game (``[control] gcs_failsafe``)."""
+        choice = self.s.gcs_failsafe
+        if choice == "off":
+            return
+        for agent in self.agents:
+            values = agent.p.gcs_failsafe_params.get(choice, {})
+            self._set_for_game(
+                agent, values, f"own failsafe armed for the game: {choice} if the runner goes silent"
+            )
 
     def restore_params(self) -> None:
         """Put back the parameters changed for the game (best effort)."""
-        pump = self.step if self.lockstep else None
         while self._restore:
             agent, name, old = self._restore.pop()
             try:
-                agent.link.set_param(name, old, pump=pump)
+                agent.link.set_param(name, old)
             except Exception as exc:  # restoring must not mask the outcome
-                self._event(f"{agent.role}: could not restore {name} = {old:g}: {exc}")
+                self._event(f"{agent.role}: could not restore {name} = {old:g}: {exc}", "warning")
 
     # ----------------------------------------------------------------- the game
     def play(self) -> dict[str, Any]:
         """The cross-feedback loop until the terminal event; returns the terminal record."""
         s = self.s
         R = s.R_m
-        t0 = self.sim_time_s
-        warm_up()  # compile / load the solver kernels before the clock starts
         self._event("game start")
+        t0 = self.sim_time_s  # the game clock starts here, on the vehicles' time
         self.rec.scene(R_m=R, fence_radius_m=s.fence_radius, fence_altitude_m=s.fence_altitude)
         self.stats.wall_start_s = time.monotonic()
         prev: tuple[float, FloatArray, FloatArray] | None = None
         base_record: dict[str, Any] | None = None
-        last_seq = (-1, -1)
         while True:
             self.step(fresh_states=True)
             dl, al = self.d.link.local, self.a.link.local
             assert dl is not None and al is not None
-            if not self.lockstep and (dl.seq, al.seq) == last_seq:
-                continue
-            last_seq = (dl.seq, al.seq)
             t = self.sim_time_s - t0
             pd = self.pos_g(self.d)
             pa = self.pos_g(self.a)
@@ -468,13 +676,14 @@ class GameRunner:
                 winner = {"breach": "intruder", "capture": "defender", "defender_base": "defender"}.get(hit)
                 self._event(f"terminal event: {hit} at t = {rec['t_s']:.2f} s ({winner or 'no'} winner)")
                 return rec
-            # --- decide and command
+            # --- decide and command (on the newest states there are: a stale one is the degraded case)
             t_sent, dcmd, acmd, d_pos, a_pos = self.decide_and_send(t, pd, pa)
             newer = max(dl.rx_mono_s, al.rx_mono_s)
             self.stats.ticks += 1
             self.stats.latency_us.append((t_sent - newer) * 1e6)
-            self.stats.state_age_ms.append((t_sent - min(dl.rx_mono_s, al.rx_mono_s)) * 1e3)
-            self.stats.skew_ms.append(abs(dl.t_vehicle_s - al.t_vehicle_s) * 1e3)
+            age_d, age_a = self._state_age_s(self.d), self._state_age_s(self.a)
+            self.stats.state_age_ms.append(max(age_d, age_a) * 1e3)
+            self.stats.skew_ms.append(abs(age_d - age_a) * 1e3)  # the two states' capture instants apart
             self.rec.tick(
                 t,
                 self.stats.ticks,
@@ -500,6 +709,17 @@ class GameRunner:
             )
             prev = (t, pd, pa_ground)
             self.stats.t_game_s = t
+
+    def _state_age_s(self, agent: _Agent) -> float:
+        """Age of an agent's newest state: on the vehicle's own clock (lockstep: the advance's end)."""
+        local = agent.link.local
+        assert local is not None
+        if self.driver is not None:
+            return max(self.driver.t_ms.get(agent.link.name, 0) / 1000.0 - local.t_vehicle_s, 0.0)
+        vehicle_now = agent.link.vehicle_time_s()
+        if vehicle_now is not None:
+            return max(vehicle_now - local.t_vehicle_s, 0.0)
+        return (time.monotonic() - local.rx_mono_s) * self._rate
 
     def decide_and_send(
         self, t: float, pd: FloatArray, pa: FloatArray
@@ -555,42 +775,72 @@ class GameRunner:
             t = tp + frac * (t - tp)
         return {"event": event, "t_s": t, "defender_pos_g_m": pd, "intruder_pos_g_m": pa}
 
-    def hold_both(self) -> None:
-        """Put both vehicles into a safe hold (best effort; errors are logged, not raised)."""
-        for agent in (self.d, self.a):
+    # ----------------------------------------------------------------- the end
+    def hold(self, agents: list[_Agent]) -> None:
+        """Put vehicles into their hold mode, healthiest link first (best effort: errors are logged)."""
+        self.supervisor.release()
+        self._stream.clear()
+        for agent in sorted(agents, key=lambda ag: ag.link.age_s()):
             link = agent.link
+            if agent.profile is None or link.heartbeat is None:
+                continue
             try:
                 if link.local is not None and agent.frame is not None:
                     here = self.pos_g(agent)
-                    agent.link.send_local_setpoint(agent.frame.game_to_ned(here), np.zeros(3))
-                link.set_mode(self._hold_mode(link), timeout_s=2.0, pump=self.step if self.lockstep else None)
+                    link.send_local_setpoint(agent.frame.game_to_ned(here), np.zeros(3))
+                if link.age_s() > link.link_timeout_s:
+                    raise LinkLostError(f"{agent.role}: link lost, hold not sent")
+                mode = agent.p.hold_mode
+                link.send_set_mode(mode)
+                link.wait_until(
+                    lambda lk=link, m=mode: lk.in_mode(m), 2.0, f"mode {mode}", pump=self._hold_pump
+                )
                 self._event(f"{agent.role}: holding in {link.mode_name}")
             except Exception as exc:
-                self._event(f"{agent.role}: could not switch to hold: {exc}")
+                self._event(f"{agent.role}: could not switch to hold: {exc}", "warning")
+
+    def _hold_pump(self) -> None:
+        """Time passing while the holds take effect (lockstep: advances; no supervision any more)."""
+        if self.lockstep:
+            with contextlib.suppress(LinkLostError):
+                self._lockstep_step(False)
+        else:
+            self._wait_any(0.02)
+            self._service()
 
     # ----------------------------------------------------------------- everything
     def run(self) -> dict[str, Any]:
         """Connect, start, play, hold; always returns a result (with ``error`` if it did not finish)."""
         result: dict[str, Any] = {"scenario": scenario_dict(self.s), "lockstep": self.lockstep}
         terminal: dict[str, Any] | None = None
+        hold = list(self.agents)
+        warm_up()  # compile / load the solver kernels now: never inside the start procedure or the game
         try:
             self.connect()
             self.bring_to_start()
             if self.s.command_mode == "carrot" and self.s.limit_speed:
                 self.apply_speed_limits()
+            self.apply_gcs_failsafe()
             terminal = self.play()
         except KeyboardInterrupt:
             result["error"] = "interrupted (Ctrl-C): both vehicles put into hold"
             result["terminal_event"] = "interrupted"
+        except SupervisionError as exc:
+            # the vehicle that misbehaved is left alone (a pilot may have it); the other one holds
+            result["error"] = str(exc)
+            result["terminal_event"] = exc.event
+            hold = [agent for agent in self.agents if agent.role != exc.role]
+            self._event(str(exc), "error")
         except (LinkError, FenceError, GameAbortedError) as exc:
             result["error"] = str(exc)
             result["terminal_event"] = "link_lost" if isinstance(exc, LinkLostError) else "aborted"
+            self._event(str(exc), "error")
         finally:
             if not self.stats.wall_end_s:
                 self.stats.wall_end_s = time.monotonic()
-            if self.d.link.heartbeat is not None or self.a.link.heartbeat is not None:
-                with contextlib.suppress(KeyboardInterrupt):
-                    self.hold_both()
+            with contextlib.suppress(KeyboardInterrupt):
+                self.hold(hold)
+                self.restore_params()
         outcome = self.metrics(terminal)
         if "terminal_event" in result:  # interrupted / link lost / aborted: keep the reason
             outcome.pop("terminal_event", None)

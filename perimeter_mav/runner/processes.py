@@ -1,7 +1,10 @@
 """Starting and stopping ``perimeter-sim`` vehicle processes for the demo, the experiments and the tests.
 
 Each vehicle is its own process on a free loopback port (``--port 0``; the port is read from the ready
-line). Every process is started in its own process group and always stopped (SIGTERM, then SIGKILL).
+line). Every process is started in its own process group and always stopped (SIGTERM, then SIGKILL). It
+also gets ``--exit-on-eof`` and a pipe on its stdin that only this process holds: if this process dies in
+any way (``kill -9`` included), the kernel closes the pipe and the vehicle exits by itself, so no vehicle
+outlives the demo or experiment that started it.
 """
 
 from __future__ import annotations
@@ -50,17 +53,23 @@ class SimProcess:
                 with contextlib.suppress(ProcessLookupError):
                     os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(timeout_s)
-        for stream in (self.proc.stdout, self.proc.stderr):
+        for stream in (self.proc.stdin, self.proc.stdout, self.proc.stderr):
             if stream is not None:
-                stream.close()
+                with contextlib.suppress(OSError):
+                    stream.close()
         return self.proc.returncode
 
 
 def start_sim(name: str, args: Sequence[str], *, timeout_s: float = 60.0) -> SimProcess:
     """Start ``perimeter-sim ARGS --port 0`` and wait for its ready line."""
-    cmd = [sys.executable, "-m", "sim", *args, "--port", "0"]
+    cmd = [sys.executable, "-m", "sim", *args, "--port", "0", "--exit-on-eof"]
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+        cmd,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
     )
     assert proc.stdout is not None
     sel = selectors.DefaultSelector()

@@ -53,6 +53,8 @@ class Scenario:
     fence_altitude_m: float | None = None  # default R + 5 m
     setpoint_frame: Literal["local", "global"] = "local"
     limit_speed: bool = True  # carrot mode: cap the vehicles' speed parameters at the players' speeds
+    ready_timeout_s: float = 120.0  # how long to wait for the autopilots to be ready to arm
+    gcs_failsafe: Literal["off", "land", "rtl"] = "off"  # the autopilots' own link-loss failsafe for the game
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
@@ -109,6 +111,8 @@ _LAYOUT: dict[str, dict[str, str]] = {
         "start_timeout_s": "start_timeout_s",
         "setpoint_frame": "setpoint_frame",
         "limit_speed": "limit_speed",
+        "ready_timeout_s": "ready_timeout_s",
+        "gcs_failsafe": "gcs_failsafe",
     },
     "site": {"center": "center", "fence_radius_m": "fence_radius_m", "fence_altitude_m": "fence_altitude_m"},
 }
@@ -119,6 +123,7 @@ _CHOICES = {
     "l_s_event": ("defender_base", "capture"),
     "intruder_vehicle": ("rover", "quad"),
     "setpoint_frame": ("local", "global"),
+    "gcs_failsafe": ("off", "land", "rtl"),
 }
 
 
@@ -142,6 +147,7 @@ def validate(s: Scenario) -> Scenario:
         "start_timeout_s",
         "base_tolerance_m",
         "intruder_altitude_m",
+        "ready_timeout_s",
     )
     for name in positive:
         v = getattr(s, name)

@@ -14,8 +14,12 @@ class Recorder(Protocol):
     def tick(self, t_s: float, tick: int, data: dict[str, Any]) -> None:
         """One cross-feedback tick: states, setpoints, breaching point, payoff, latency."""
 
-    def event(self, t_s: float, text: str) -> None:
-        """A discrete event (start, terminal event, failsafe, link loss)."""
+    def event(self, t_s: float, text: str, level: str = "info") -> None:
+        """A discrete event (start, terminal event, failsafe, link loss, a vehicle's STATUSTEXT).
+
+        ``level``: ``"debug"``, ``"info"``, ``"notice"``, ``"warning"``, ``"error"``, ``"critical"``, ...
+        (the MAV_SEVERITY names).
+        """
 
     def close(self) -> None:
         """Flush and close."""
@@ -30,7 +34,7 @@ class NullRecorder:
     def tick(self, t_s: float, tick: int, data: dict[str, Any]) -> None:
         """Nothing."""
 
-    def event(self, t_s: float, text: str) -> None:
+    def event(self, t_s: float, text: str, level: str = "info") -> None:
         """Nothing."""
 
     def close(self) -> None:
@@ -53,10 +57,10 @@ class TeeRecorder:
         for r in self.recorders:
             r.tick(t_s, tick, data)
 
-    def event(self, t_s: float, text: str) -> None:
+    def event(self, t_s: float, text: str, level: str = "info") -> None:
         """To each recorder."""
         for r in self.recorders:
-            r.event(t_s, text)
+            r.event(t_s, text, level)
 
     def finish(self, result: dict[str, Any]) -> None:
         """To each recorder that takes the result."""

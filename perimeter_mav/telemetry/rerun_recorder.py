@@ -261,18 +261,21 @@ def _finite_or(a: FloatArray, fallback: FloatArray) -> FloatArray:
     return np.where(ok, a, fallback)
 
 
-_ERROR_WORDS = ("error:", "lost", "abort", "could not", "interrupted", "failed", "outside the fence")
-_WARN_WORDS = ("failsafe", "fence", "warning", "timeout", "timed out")
+_TEXT_LEVELS = {
+    "debug": rr.TextLogLevel.DEBUG,
+    "info": rr.TextLogLevel.INFO,
+    "notice": rr.TextLogLevel.INFO,
+    "warning": rr.TextLogLevel.WARN,
+    "error": rr.TextLogLevel.ERROR,
+    "critical": rr.TextLogLevel.CRITICAL,
+    "alert": rr.TextLogLevel.CRITICAL,
+    "emergency": rr.TextLogLevel.CRITICAL,
+}
 
 
-def _event_level(text: str) -> str:
-    """TextLog level of a runner event from its wording (the runner sends plain text)."""
-    low = text.lower()
-    if any(w in low for w in _ERROR_WORDS):
-        return rr.TextLogLevel.ERROR
-    if any(w in low for w in _WARN_WORDS):
-        return rr.TextLogLevel.WARN
-    return rr.TextLogLevel.INFO
+def _event_level(level: str) -> str:
+    """TextLog level of an event level (the MAV_SEVERITY names the runner uses)."""
+    return _TEXT_LEVELS.get(level, rr.TextLogLevel.INFO)
 
 
 def default_blueprint(R_m: float | None = None) -> rrb.Blueprint:
@@ -377,7 +380,7 @@ class RerunRecorder:
         self._yaw_a = 0.0
         self._modes: dict[str, str | None] = {"defender": None, "intruder": None}
         self._t0_s: float | None = None  # sim time of the game's start (events -> game time)
-        self._pending_events: list[tuple[float, str]] = []
+        self._pending_events: list[tuple[float, str, str]] = []
         self._last_event_s: float | None = None
         self._last_t_s = 0.0
         self._last_tick = 0
@@ -534,8 +537,8 @@ class RerunRecorder:
         # the same layout, now with the eye placed for this R (the default set with the sinks had none)
         rec.send_blueprint(default_blueprint(R), make_active=True, make_default=True)
         self._t0_s = self._last_event_s if self._last_event_s is not None else 0.0
-        for t_s, text in self._pending_events:
-            self._log_event(t_s, text)
+        for t_s, text, level in self._pending_events:
+            self._log_event(t_s, text, level)
         self._pending_events.clear()
 
     def tick(self, t_s: float, tick: int, data: dict[str, Any]) -> None:
@@ -583,13 +586,13 @@ class RerunRecorder:
             self._flush_all()  # every pending row, this one too
         self.tick_cost_us.append((time.perf_counter() - t_start) * 1e6)
 
-    def event(self, t_s: float, text: str) -> None:
+    def event(self, t_s: float, text: str, level: str = "info") -> None:
         """A discrete event, as a TextLog on ``events`` (moved onto game time, see the module docstring)."""
         self._last_event_s = t_s
         if self._t0_s is None:
-            self._pending_events.append((t_s, text))
+            self._pending_events.append((t_s, text, level))
         else:
-            self._log_event(t_s, text)
+            self._log_event(t_s, text, level)
 
     def finish(self, result: dict[str, Any]) -> None:
         """The runner's result: the terminal event (text and interpolated positions) at its instant."""
@@ -627,8 +630,8 @@ class RerunRecorder:
     def scene_missing_flush(self) -> None:
         """Log events that were waiting for ``scene()`` (a game that never started) on raw sim time."""
         self._t0_s = 0.0
-        for t_s, text in self._pending_events:
-            self._log_event(t_s, text)
+        for t_s, text, level in self._pending_events:
+            self._log_event(t_s, text, level)
         self._pending_events.clear()
 
     def close(self) -> None:
@@ -684,10 +687,10 @@ class RerunRecorder:
         self.rec.set_time(TIMELINE_TIME, duration=t_s)
         self.rec.set_time(TIMELINE_TICK, sequence=tick)
 
-    def _log_event(self, t_s: float, text: str) -> None:
+    def _log_event(self, t_s: float, text: str, level: str = "info") -> None:
         t0 = self._t0_s or 0.0
         self._at(t_s - t0, self._last_tick)
-        self.rec.log(EVENTS, rr.TextLog(f"[sim {t_s:.2f} s] {text}", level=_event_level(text)))
+        self.rec.log(EVENTS, rr.TextLog(f"[sim {t_s:.2f} s] {text}", level=_event_level(level)))
 
     def _breaching(self, row: FloatArray, pd: FloatArray, pa: FloatArray) -> None:
         """Optimal breaching point, target times and payoff from the tick's positions (eqs. 1-4)."""

@@ -45,7 +45,7 @@ class TeeRecorder:
         )
         self.inner.tick(t_s, tick, data)
 
-    def event(self, t_s: float, text: str) -> None:
+    def event(self, t_s: float, text: str, level: str = "info") -> None:
         self.events.append((t_s, text))
         self.inner.event(t_s, text)
 

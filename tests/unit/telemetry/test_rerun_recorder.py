@@ -40,7 +40,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, list[dict],
             d["defender_mode"] = "BRAKE"
         ticks.append(d)
         rec.tick(k * DT + DT, k + 1, d)
-    rec.event(T0_SIM_S + 1.0, "intruder: link lost")
+    rec.event(T0_SIM_S + 1.0, "intruder: link lost", "error")
     record_result(
         rec,
         {

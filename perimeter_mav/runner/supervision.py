@@ -1,0 +1,93 @@
+"""Watching what the vehicles really do: armed state and mode against what the runner asked for.
+
+The runner tells the :class:`Supervisor` what each vehicle should be doing (armed or not, which modes are
+acceptable) whenever it changes something itself. Every time the runner looks at its links it asks the
+supervisor to check the latest heartbeats; a vehicle that disarmed, or changed mode without the runner
+asking (a pilot taking over on the ground station, a failsafe RTL or LAND, an auto-disarm on the ground),
+raises :class:`SupervisionError` naming the vehicle, its mode and the autopilot's last message, and the
+game ends with ``terminal_event`` ``vehicle_disarmed`` or ``mode_changed``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from perimeter_mav.link.vehicle_link import VehicleLink
+
+VEHICLE_DISARMED = "vehicle_disarmed"
+MODE_CHANGED = "mode_changed"
+
+
+class SupervisionError(RuntimeError):
+    """A vehicle did something the runner did not ask for; ``event`` is the terminal event it ends with."""
+
+    def __init__(self, event: str, role: str, text: str) -> None:
+        self.event, self.role = event, role
+        super().__init__(text)
+
+
+@dataclass(slots=True)
+class Expectation:
+    """What one vehicle should show: ``armed`` (None: not watched) and the acceptable modes (empty: any)."""
+
+    armed: bool | None = None
+    modes: set[str] = field(default_factory=set)
+
+
+class Supervisor:
+    """Checks each vehicle's heartbeat against the runner's expectation (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self._expect: dict[str, Expectation] = {}
+        self._links: dict[str, VehicleLink] = {}
+
+    def watch(self, role: str, link: VehicleLink) -> None:
+        """Start watching ``link`` as ``role`` (nothing is expected until :meth:`expect`)."""
+        self._links[role] = link
+        self._expect.setdefault(role, Expectation())
+
+    def expect(self, role: str, *, armed: bool | None = None, modes: set[str] | None = None) -> None:
+        """Set what ``role`` should show from now on (arguments left out keep their value)."""
+        e = self._expect.setdefault(role, Expectation())
+        if armed is not None:
+            e.armed = armed
+        if modes is not None:
+            e.modes = set(modes)
+
+    def allow_mode(self, role: str, mode: str) -> None:
+        """Accept ``mode`` as well (a mode change the runner is making right now; any mode: unchanged)."""
+        e = self._expect.setdefault(role, Expectation())
+        if e.modes:
+            e.modes.add(mode)
+
+    def release(self, role: str | None = None) -> None:
+        """Stop watching ``role`` (all vehicles with None): the runner is handing them back."""
+        for r in [role] if role is not None else list(self._expect):
+            self._expect[r] = Expectation()
+
+    def check(self) -> None:
+        """Raise :class:`SupervisionError` for the first vehicle that is not as expected."""
+        for role, link in self._links.items():
+            e = self._expect.get(role)
+            hb = link.heartbeat
+            if e is None or hb is None:
+                continue
+            if e.armed and not hb.armed:
+                raise SupervisionError(
+                    VEHICLE_DISARMED,
+                    role,
+                    f"{role}: the vehicle disarmed itself or was disarmed (mode {link.mode_name})"
+                    + _last_words(link),
+                )
+            if e.modes and link.mode_name not in e.modes:
+                raise SupervisionError(
+                    MODE_CHANGED,
+                    role,
+                    f"{role}: mode changed to {link.mode_name} without the runner asking "
+                    f"(expected {' or '.join(sorted(e.modes))})" + _last_words(link),
+                )
+
+
+def _last_words(link: VehicleLink) -> str:
+    st = link.last_statustext()
+    return f'; the autopilot\'s last message: "{st.text}"' if st is not None else ""
