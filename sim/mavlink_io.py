@@ -329,7 +329,7 @@ class VehicleServer:
                 ack = mav.MAVLink_command_ack_message(
                     msg.command, MAV_RESULT_FAILED, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
                 )
-                replies = [*(Reply(m) for m in self.protocol.drain_statustexts()), Reply(ack)]
+                replies = [*(Reply(m, to_all=True) for m in self.protocol.drain_statustexts()), Reply(ack)]
         if key is not None and advance is None:
             peer.last_command = key
             peer.last_command_replies = [r for r in replies if not r.to_all]

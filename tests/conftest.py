@@ -60,9 +60,10 @@ class SimProcess:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sim", *self.args],
+            [sys.executable, "-m", "sim", *self.args, "--exit-on-eof"],
             cwd=REPO,
             env=env,
+            stdin=subprocess.PIPE,  # held by pytest only: if pytest dies, the vehicle exits by itself
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -121,9 +122,10 @@ def start_sim() -> Iterator:
     finally:
         for sp in procs:
             stop_process_group(sp.proc)
-            for stream in (sp.proc.stdout, sp.proc.stderr):
+            for stream in (sp.proc.stdin, sp.proc.stdout, sp.proc.stderr):
                 if stream is not None:
-                    stream.close()
+                    with contextlib.suppress(OSError):
+                        stream.close()
 
 
 class LockstepLink:
@@ -211,3 +213,64 @@ def lockstep_link() -> Iterator:
     finally:
         for link in links:
             link.close()
+
+
+class FaultProxy:
+    """``tools/faultproxy.py`` as a process between a client and ``target_port`` (see that file)."""
+
+    def __init__(self, target_port: int, *args: str):
+        self.proc = subprocess.Popen(
+            [
+                sys.executable,
+                str(REPO / "tools" / "faultproxy.py"),
+                "--target",
+                f"127.0.0.1:{target_port}",
+                "--exit-on-eof",
+                *args,
+            ],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        if not line.startswith("faultproxy ready:"):
+            err = self.proc.stderr.read() if self.proc.stderr else ""
+            stop_process_group(self.proc)
+            raise RuntimeError(f"faultproxy did not start: {line!r} {err}")
+        self.port = int(line.split("listen=")[1].split()[0].rsplit(":", 1)[1])
+        self.url = f"udpout:127.0.0.1:{self.port}"
+        self.counters: dict | None = None
+
+    def stop(self) -> dict:
+        """Stop it; returns its counters (per direction: sent, dropped, duplicated, ...)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                out, _ = self.proc.communicate(timeout=5)
+                import json
+
+                self.counters = json.loads(out.strip().splitlines()[-1])
+            except (subprocess.TimeoutExpired, ValueError, IndexError):
+                stop_process_group(self.proc)
+        return self.counters or {}
+
+
+@pytest.fixture
+def fault_proxy() -> Iterator:
+    """Factory: ``fault_proxy(target_port, "--loss", "0.05")`` -> FaultProxy; all stopped at teardown."""
+    proxies: list[FaultProxy] = []
+
+    def _make(target_port: int, *args: str) -> FaultProxy:
+        fp = FaultProxy(target_port, *args)
+        proxies.append(fp)
+        return fp
+
+    try:
+        yield _make
+    finally:
+        for fp in proxies:
+            fp.stop()
+            stop_process_group(fp.proc)

@@ -81,9 +81,11 @@ class Transport:
     """A byte transport: ``fileno`` for selectors, ``send``, ``recv_all`` (non-blocking), ``close``.
 
     ``refused`` counts the peer's "nothing listens here" answers (ICMP port unreachable on UDP).
+    ``datagrams``: every chunk is a whole datagram (UDP), so a frame never continues into the next chunk.
     """
 
     refused: int = 0
+    datagrams: bool = False
 
     def fileno(self) -> int:
         """The descriptor to wait on."""
@@ -104,6 +106,8 @@ class Transport:
 
 class UdpTransport(Transport):
     """UDP, either bound (``udpin``, replying to the last sender) or sending to a fixed peer (``udpout``)."""
+
+    datagrams = True
 
     def __init__(self, ep: Endpoint) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -97,6 +97,20 @@ REFUSED_LIMIT = 3  # "port unreachable" answers before a UDP endpoint is declare
 SEVERITY_NAMES = ("emergency", "alert", "critical", "error", "warning", "notice", "info", "debug")
 
 
+MAX_ABS_VALUE = 1e6  # m, m/s: beyond this a received position or velocity is nonsense
+
+
+def _valid_geo(lat_deg: float, lon_deg: float, alt_m: float) -> bool:
+    """A usable geodetic origin: finite, on the globe, not the 0/0 'not set' placeholder."""
+    return (
+        all(math.isfinite(v) for v in (lat_deg, lon_deg, alt_m))
+        and abs(lat_deg) <= 90.0
+        and abs(lon_deg) <= 180.0
+        and abs(alt_m) < 1e5
+        and (lat_deg, lon_deg) != (0.0, 0.0)
+    )
+
+
 def _enum_name(enum: str, value: int) -> str:
     entry = M.enums.get(enum, {}).get(value)
     return entry.name if entry is not None else f"{enum}({value})"
@@ -303,9 +317,12 @@ class VehicleLink:
                 msgs = self.mav.parse_buffer(chunk) or []
             except Exception:  # a malformed frame: counted and dropped, the parser is reset
                 self.counters.rx_bad += 1
-                self.mav.buf = bytearray()
-                self.mav.buf_index = 0
+                self._reset_parser()
                 continue
+            if self.transport.datagrams and self.mav.buf_len() > 0:
+                # a UDP datagram ended inside a frame: drop the rest, or it would swallow the next datagram
+                self.counters.rx_bad += 1
+                self._reset_parser()
             for msg in msgs:
                 if msg.get_type() == "BAD_DATA":
                     if "signature" in str(getattr(msg, "reason", "")).lower():
@@ -322,6 +339,11 @@ class VehicleLink:
             if until_position and self._local_seq != seq_before:
                 break
         return n
+
+    def _reset_parser(self) -> None:
+        self.mav.buf = bytearray()
+        self.mav.buf_index = 0
+        self.mav.expected_length = M.HEADER_LEN_V1 + 2
 
     @property
     def has_pending(self) -> bool:
@@ -408,18 +430,30 @@ class VehicleLink:
         elif mtype == "COMMAND_ACK":
             self.acks.setdefault(msg.command, []).append(msg)  # type: ignore[attr-defined]
         elif mtype == "ATTITUDE_QUATERNION":
-            self.attitude_q = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=float)  # type: ignore[attr-defined]
+            q = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=float)  # type: ignore[attr-defined]
+            if np.all(np.isfinite(q)) and abs(float(q @ q) - 1.0) < 0.1:
+                self.attitude_q = q
+            else:
+                self.counters.rx_bad += 1
         elif mtype == "GLOBAL_POSITION_INT":
             self.global_pos = (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)  # type: ignore[attr-defined]
         elif mtype == "HOME_POSITION":
-            self.home = (
-                msg.latitude / 1e7,  # type: ignore[attr-defined]
-                msg.longitude / 1e7,  # type: ignore[attr-defined]
-                msg.altitude / 1000.0,  # type: ignore[attr-defined]
-                np.array([msg.x, msg.y, msg.z], dtype=float),  # type: ignore[attr-defined]
-            )
+            local = np.array([msg.x, msg.y, msg.z], dtype=float)  # type: ignore[attr-defined]
+            geo = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)  # type: ignore[attr-defined]
+            if (
+                _valid_geo(*geo)
+                and np.all(np.isfinite(local))
+                and float(np.max(np.abs(local))) < MAX_ABS_VALUE
+            ):
+                self.home = (*geo, local)
+            else:
+                self.counters.rx_bad += 1
         elif mtype == "GPS_GLOBAL_ORIGIN":
-            self.origin_geo = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)  # type: ignore[attr-defined]
+            geo = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)  # type: ignore[attr-defined]
+            if _valid_geo(*geo):
+                self.origin_geo = geo
+            else:
+                self.counters.rx_bad += 1
         elif mtype == "SYS_STATUS":
             self.sys_status = SysStatus(
                 msg.onboard_control_sensors_present,  # type: ignore[attr-defined]
@@ -446,6 +480,10 @@ class VehicleLink:
 
     def _on_local_position(self, msg: object, now: float) -> None:
         t = msg.time_boot_ms / 1000.0  # type: ignore[attr-defined]
+        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)  # type: ignore[attr-defined]
+        if not all(math.isfinite(v) and abs(v) < MAX_ABS_VALUE for v in values):
+            self.counters.rx_bad += 1  # a position no estimator reports: dropped, never steered on
+            return
         newest = self.local
         if newest is not None and newest.t_vehicle_s - REBOOT_BACKSTEP_S < t <= newest.t_vehicle_s:
             self.counters.rx_stale_position += 1  # reordered or repeated: keep the newest

@@ -131,8 +131,19 @@ def _err(key: str, value: object, accepted: str) -> ScenarioError:
     return ScenarioError(f"scenario key {key} = {value!r} is not accepted: {accepted}")
 
 
+def _is_number(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def validate(s: Scenario) -> Scenario:
-    """Check every field; returns the scenario unchanged or raises ScenarioError."""
+    """Check every field (type, finiteness, range); returns the scenario unchanged or raises ScenarioError.
+
+    Each value is checked for its type before anything compares it, so a string or NaN where a number
+    belongs is an error naming the key, never a TypeError or a silently accepted NaN.
+    """
+    keys = {
+        field: f"{table}.{key}" if table else key for table, m in _LAYOUT.items() for key, field in m.items()
+    }
     positive = (
         "R_m",
         "r0_m",
@@ -149,34 +160,46 @@ def validate(s: Scenario) -> Scenario:
         "intruder_altitude_m",
         "ready_timeout_s",
     )
+    if not isinstance(s.name, str):
+        raise _err("name", s.name, "a string")
     for name in positive:
         v = getattr(s, name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-            raise _err(name, v, "a finite number > 0")
+        if not _is_number(v) or not math.isfinite(v) or v <= 0:
+            raise _err(keys.get(name, name), v, "a finite number > 0")
     for name in ("psi0_rad", "phi0_rad", "capture_radius_m"):
         v = getattr(s, name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise _err(name, v, "a finite number")
+        if not _is_number(v) or not math.isfinite(v):
+            raise _err(keys.get(name, name), v, "a finite number")
+    for name in ("fence_radius_m", "fence_altitude_m"):
+        v = getattr(s, name)
+        if v is not None and (not _is_number(v) or not math.isfinite(v) or v <= 0):
+            raise _err(keys[name], v, "a finite number > 0 (or leave it out for the default)")
     if not 0 <= s.phi0_rad <= math.pi / 2:
         raise _err("game.phi0_rad", s.phi0_rad, "in [0, pi/2]")
     if s.r0_m <= s.R_m:
         raise _err("game.r0_m", s.r0_m, f"> R_m = {s.R_m}")
-    if not 0 < s.nu <= 1:
-        raise _err("game.nu", s.nu, "in (0, 1]")
+    if not _is_number(s.nu) or not 0 < s.nu <= 1:
+        raise _err("game.nu", s.nu, "a number in (0, 1]")
     if s.capture_radius_m < 0:
         raise _err("game.capture_radius_m", s.capture_radius_m, ">= 0")
     if s.dl_m > 2 * s.R_m:
         raise _err("defender.segment_m", s.dl_m, f"<= 2 R_m = {2 * s.R_m}")
     for name, choices in _CHOICES.items():
-        if getattr(s, name) not in choices:
-            raise _err(name, getattr(s, name), "one of " + ", ".join(repr(c) for c in choices))
+        v = getattr(s, name)
+        if not isinstance(v, str) or v not in choices:
+            raise _err(keys.get(name, name), v, "one of " + ", ".join(repr(c) for c in choices))
     for role, name in (("defender", s.defender_strategy), ("intruder", s.intruder_strategy)):
-        if name not in strategy_names(role):  # type: ignore[arg-type]
-            raise _err(f"{role}.strategy", name, "one of " + ", ".join(repr(n) for n in strategy_names(role)))  # type: ignore[arg-type]
+        names = strategy_names(role)  # type: ignore[arg-type]
+        if not isinstance(name, str) or name not in names:
+            raise _err(f"{role}.strategy", name, "one of " + ", ".join(repr(n) for n in names))
     if not isinstance(s.limit_speed, bool):
         raise _err("control.limit_speed", s.limit_speed, "true or false")
-    if len(s.center) != 3 or not all(isinstance(c, (int, float)) and math.isfinite(c) for c in s.center):
-        raise _err("site.center", s.center, "[lat_deg, lon_deg, alt_m]")
+    if not (
+        isinstance(s.center, tuple)
+        and len(s.center) == 3
+        and all(_is_number(c) and math.isfinite(c) for c in s.center)
+    ):
+        raise _err("site.center", s.center, "[lat_deg, lon_deg, alt_m], three finite numbers")
     if not (-90 <= s.center[0] <= 90 and -180 <= s.center[1] <= 180):
         raise _err("site.center", s.center, "latitude in [-90, 90], longitude in [-180, 180]")
     if s.fence_radius <= s.r0_m:
@@ -200,7 +223,7 @@ def from_mapping(data: dict[str, Any], *, source: str = "<scenario>") -> Scenari
             for sub, v in value.items():
                 if key == "game" and sub == "z0":
                     if not (isinstance(v, list) and len(v) == 3):
-                        raise _err("game.z0", v, "[psi_rad, phi_rad, r_m]")
+                        raise ScenarioError(f"{source}: {_err('game.z0', v, '[psi_rad, phi_rad, r_m]')}")
                     kwargs["psi0_rad"], kwargs["phi0_rad"], kwargs["r0_m"] = v
                     continue
                 if key == "game" and sub == "r0_over_R":
@@ -223,11 +246,12 @@ def from_mapping(data: dict[str, Any], *, source: str = "<scenario>") -> Scenari
         kwargs["center"] = tuple(kwargs["center"]) if isinstance(kwargs["center"], list) else kwargs["center"]
     assert set(kwargs) <= valid_fields
     scenario = Scenario(**kwargs)
-    if ratio is not None:
-        if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not ratio > 1:
-            raise _err("game.r0_over_R", ratio, "a number > 1")
-        scenario = replace(scenario, r0_m=float(ratio) * scenario.R_m)
     try:
+        if ratio is not None:
+            if not _is_number(ratio) or not ratio > 1 or not math.isfinite(ratio):
+                raise _err("game.r0_over_R", ratio, "a finite number > 1")
+            if _is_number(scenario.R_m):  # else validate() names R_m
+                scenario = replace(scenario, r0_m=float(ratio) * scenario.R_m)
         return validate(scenario)
     except ScenarioError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
@@ -240,6 +264,14 @@ def load_scenario(path: str | Path) -> Scenario:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ScenarioError(f"scenario file {str(p)!r} does not exist") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"scenario {str(p)!r} is a directory; give a .toml file") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"scenario file {str(p)!r} is not UTF-8 text ({exc.reason} at byte {exc.start})"
+        ) from None
+    except OSError as exc:
+        raise ScenarioError(f"scenario file {str(p)!r} cannot be read: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"scenario file {str(p)!r} is not valid TOML: {exc}") from None
     return from_mapping(data, source=str(p))

@@ -318,7 +318,7 @@ class VehicleProtocol:
         ack = mav.MAVLink_command_ack_message(
             command, outcome.result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
         )
-        return [Reply(m) for m in self.drain_statustexts()] + [Reply(ack)]
+        return [Reply(m, to_all=True) for m in self.drain_statustexts()] + [Reply(ack)]
 
     def _on_command_long(self, msg: mav.MAVLink_message) -> tuple[list[Reply], Advance | None]:
         if not self._for_me(msg.target_system, msg.target_component):
@@ -594,7 +594,7 @@ class VehicleProtocol:
         name = _param_name(msg.param_id)
         if name not in self.ap.params:
             self.ap.say(f"Unknown parameter {name}", mav.MAV_SEVERITY_WARNING)
-            return [Reply(m) for m in self.drain_statustexts()]
+            return [Reply(m, to_all=True) for m in self.drain_statustexts()]
         value = float(msg.param_value)
         spec = self.ap.params.spec(name)
         if spec.is_int and self.ap.flavour.name == "px4" and msg.param_type == mav.MAV_PARAM_TYPE_INT32:
@@ -603,7 +603,9 @@ class VehicleProtocol:
             self.ap.set_param(name, value)
         except ParamError as exc:
             self.ap.say(str(exc), mav.MAV_SEVERITY_WARNING)
-        return [Reply(m) for m in self.drain_statustexts()] + [Reply(self.param_value(name), to_all=True)]
+        return [Reply(m, to_all=True) for m in self.drain_statustexts()] + [
+            Reply(self.param_value(name), to_all=True)
+        ]
 
     # -- missions, time, streams ------------------------------------------------------------------------
     def _on_mission_request_list(self, msg: mav.MAVLink_message) -> list[Reply]:

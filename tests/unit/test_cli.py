@@ -55,3 +55,28 @@ def test_bad_arguments_one_line_exit_2_no_traceback(args, needle):
     assert len(lines) == 1, out.stderr
     assert needle in lines[0]
     assert "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        (b"[site]\nfence_radius_m = nan\n", "site.fence_radius_m"),
+        (b"[site]\nfence_altitude_m = nan\n", "site.fence_altitude_m"),
+        (b'[site]\nfence_radius_m = "far"\n', "site.fence_radius_m"),
+        (b"name = 'd\xe9fense'\n", "not UTF-8"),
+        (None, "is a directory"),
+    ],
+)
+def test_bad_scenario_files_one_line_exit_2(tmp_path, content, needle):
+    path = tmp_path
+    if content is not None:
+        path = tmp_path / "s.toml"
+        path.write_bytes(content)
+    for command in (
+        ["play", str(path), "--defender", "udpout:127.0.0.1:9", "--intruder", "udpout:127.0.0.1:9"],
+    ):
+        out = run(*command, "--dry-run")
+        assert out.returncode == 2, out.stdout + out.stderr
+        lines = out.stderr.strip().splitlines()
+        assert len(lines) == 1 and needle in lines[0], out.stderr
+        assert "Traceback" not in out.stderr

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from perimeter_mav.geo import GeoOrigin
 from perimeter_mav.link import EndpointError, GameFrameMap, parse_endpoint
@@ -31,7 +33,24 @@ def test_demo_scenario_is_the_papers_configuration():
         ({"game": {"z0": [0.1, 0.2]}}, "game.z0"),
         ({"game": {"warp": 9}}, "game.warp"),
         ({"defender": {"strategy": "kamikaze"}}, "defender.strategy"),
-        ({"control": {"mode": "teleport"}}, "command_mode"),
+        ({"control": {"mode": "teleport"}}, "control.mode"),
+        ({"site": {"fence_radius_m": math.nan}}, "site.fence_radius_m"),
+        ({"site": {"fence_altitude_m": math.nan}}, "site.fence_altitude_m"),
+        ({"site": {"fence_radius_m": "far"}}, "site.fence_radius_m"),
+        ({"site": {"fence_radius_m": math.inf}}, "site.fence_radius_m"),
+        ({"game": {"R_m": "ten"}}, "game.R_m"),
+        ({"game": {"R_m": "ten", "r0_over_R": 2.0}}, "game.R_m"),
+        ({"game": {"z0": ["a", 0.2, 20.0]}}, "game.psi0_rad"),
+        ({"game": {"nu": math.nan}}, "game.nu"),
+        ({"game": {"max_game_time_s": True}}, "game.max_game_time_s"),
+        ({"control": {"rate_hz": [20]}}, "control.rate_hz"),
+        ({"control": {"limit_speed": "yes"}}, "control.limit_speed"),
+        ({"control": {"gcs_failsafe": "eject"}}, "control.gcs_failsafe"),
+        ({"control": {"ready_timeout_s": -1}}, "control.ready_timeout_s"),
+        ({"site": {"center": [1.0, "x", 3.0]}}, "site.center"),
+        ({"site": {"center": 5}}, "site.center"),
+        ({"name": 3}, "name"),
+        ({"intruder": {"vehicle": ["rover"]}}, "intruder.vehicle"),
         ({"site": {"center": [100.0, 0.0, 0.0]}}, "site.center"),
         ({"weather": {}}, "[weather]"),
         ({"game": {"r0_over_R": 0.5}}, "r0_over_R"),
@@ -41,6 +60,71 @@ def test_bad_scenarios_name_the_key(data, needle):
     with pytest.raises(ScenarioError) as info:
         from_mapping(data)
     assert needle in str(info.value)
+
+
+_VALUES = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=8),
+    st.lists(st.floats(allow_nan=True), max_size=4),
+    st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.dictionaries(
+        st.sampled_from(["game", "defender", "intruder", "control", "site"]),
+        st.dictionaries(
+            st.sampled_from(
+                [
+                    "R_m",
+                    "z0",
+                    "r0_over_R",
+                    "nu",
+                    "speed_mps",
+                    "segment_m",
+                    "strategy",
+                    "rate_hz",
+                    "mode",
+                    "fence_radius_m",
+                    "fence_altitude_m",
+                    "center",
+                    "vehicle",
+                    "limit_speed",
+                    "gcs_failsafe",
+                    "takeoff_altitude_m",
+                    "max_game_time_s",
+                    "capture_radius_m",
+                    "ready_timeout_s",
+                ]
+            ),
+            _VALUES,
+            max_size=4,
+        ),
+        max_size=3,
+    )
+)
+def test_any_toml_shaped_input_is_a_scenario_or_one_clear_error(data):
+    """Whatever the values, from_mapping returns a usable scenario or raises ScenarioError, nothing else."""
+    try:
+        s = from_mapping(data)
+    except ScenarioError as exc:
+        assert "accepted" in str(exc) or "unknown" in str(exc)
+        return
+    assert math.isfinite(s.fence_radius) and s.fence_radius > s.r0_m > s.R_m > 0
+    assert math.isfinite(s.fence_altitude) and s.fence_altitude > s.R_m
+
+
+def test_unreadable_scenario_files_are_one_clear_error(tmp_path):
+    with pytest.raises(ScenarioError, match="is a directory"):
+        load_scenario(tmp_path)
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes('name = "d\xe9fense"\n'.encode("latin-1"))
+    with pytest.raises(ScenarioError, match="not UTF-8"):
+        load_scenario(latin)
 
 
 def test_r0_over_R_and_missing_file(tmp_path):

@@ -1,0 +1,310 @@
+"""A fault-injecting UDP proxy for MAVLink links: loss, delay, jitter, duplication, reordering, corruption,
+blackouts and the targeted loss of chosen messages, each direction on its own, seeded.
+
+    python tools/faultproxy.py --target 127.0.0.1:14560 [--listen 127.0.0.1:0] [--loss 0.05] ...
+
+A client sends to the proxy's listen address (``udpout:127.0.0.1:P``, P from the ready line); the proxy
+forwards to the target from a socket of its own and sends the target's answers back to the client.
+"up" is client -> target, "down" is target -> client. It prints one ready line
+``faultproxy ready: listen=HOST:PORT target=HOST:PORT`` and, on SIGTERM / SIGINT / end of stdin with
+``--exit-on-eof``, one JSON line of counters, then exits 0.
+
+Targeted loss: ``--drop DIR:MSG[:FIELD=VALUE]:COUNT[@SKIP]`` drops COUNT datagrams going DIR that carry a
+MAVLink message MSG (with FIELD == VALUE), after letting the first SKIP of them through, e.g.
+``down:COMMAND_ACK:command=22:1`` loses the first NAV_TAKEOFF acknowledgement and
+``down:COMMAND_ACK:command=31010:1@300`` the 301st lockstep advance acknowledgement.
+``--blackout-on DIR:MSG[:FIELD=VALUE]:N:DURATION`` starts a blackout of DURATION seconds when the Nth such
+datagram has passed (e.g. the 20th velocity-only target of a game). ``--blackout START:DURATION``
+(seconds after the first datagram) drops everything both ways in that window.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import json
+import os
+import random
+import selectors
+import signal
+import socket
+import sys
+import time
+from dataclasses import dataclass, field
+
+Address = tuple[str, int]
+
+
+@dataclass
+class Direction:
+    """Faults of one direction."""
+
+    loss: float = 0.0
+    delay_s: float = 0.0
+    jitter_s: float = 0.0
+    dup: float = 0.0
+    reorder: float = 0.0
+    corrupt: float = 0.0
+    sent: int = 0
+    dropped: int = 0
+    duplicated: int = 0
+    reordered: int = 0
+    corrupted: int = 0
+    targeted: int = 0
+    held: bytes | None = None  # a datagram held back to be sent after the next one (reordering)
+
+
+@dataclass
+class DropRule:
+    """Drop the first ``count`` datagrams of a direction that carry message ``msg`` (with a field value)."""
+
+    direction: str
+    msg: str
+    field_name: str | None
+    value: float | None
+    count: int
+    skip: int = 0
+    seen: int = 0
+    done: int = 0
+
+
+@dataclass(order=True)
+class _Due:
+    t: float
+    n: int
+    data: bytes = field(compare=False)
+    direction: str = field(compare=False)
+
+
+def _hostport(text: str) -> Address:
+    host, _, port = text.rpartition(":")
+    return host or "127.0.0.1", int(port)
+
+
+def _parse_trigger(text: str) -> tuple[DropRule, float]:
+    rule_text, _, duration = text.rpartition(":")
+    rule = _parse_drop(rule_text)
+    return rule, float(duration)
+
+
+def _parse_drop(text: str) -> DropRule:
+    parts = text.split(":")
+    if len(parts) not in (3, 4) or parts[0] not in ("up", "down"):
+        raise argparse.ArgumentTypeError(f"--drop wants DIR:MSG[:FIELD=VALUE]:COUNT[@SKIP], got {text!r}")
+    field_name = value = None
+    if len(parts) == 4:
+        field_name, _, v = parts[2].partition("=")
+        value = float(v)
+    count, _, skip = parts[-1].partition("@")
+    return DropRule(parts[0], parts[1].upper(), field_name, value, int(count), int(skip or 0))
+
+
+class FaultProxy:
+    """The proxy's state and loop (see the module docstring)."""
+
+    def __init__(
+        self,
+        listen: Address,
+        target: Address,
+        up: Direction,
+        down: Direction,
+        *,
+        seed: int,
+        drops: list[DropRule],
+        blackouts: list[tuple[float, float]],
+        triggers: list[tuple[DropRule, float]] | None = None,
+    ) -> None:
+        self.rng = random.Random(seed)
+        self.dirs = {"up": up, "down": down}
+        self.drops = drops
+        self.blackouts = blackouts
+        self.triggers = list(triggers or [])
+        self.client_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.client_sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        self.client_sock.bind(listen)
+        self.target_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.target_sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        self.target_sock.bind(("127.0.0.1", 0))
+        self.target = target
+        self.client: Address | None = None
+        self.queue: list[_Due] = []
+        self.n = 0
+        self.t0: float | None = None
+        self.parser = None
+        if drops or self.triggers:
+            from pymavlink.dialects.v20 import ardupilotmega as mav
+
+            self.mav = mav
+        self.stop = False
+
+    def _carries(self, data: bytes, rule: DropRule) -> bool:
+        parser = self.mav.MAVLink(None)
+        parser.robust_parsing = True
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:
+            return False
+        for m in msgs:
+            if m.get_type() != rule.msg:
+                continue
+            if rule.field_name is None or float(getattr(m, rule.field_name, float("nan"))) == rule.value:
+                return True
+        return False
+
+    def _in_blackout(self, now: float) -> bool:
+        if self.t0 is None:
+            return False
+        t = now - self.t0
+        return any(start <= t < start + dur for start, dur in self.blackouts)
+
+    def inject(self, data: bytes, direction: str, now: float) -> None:
+        """Apply the faults of ``direction`` to one datagram and queue what survives."""
+        d = self.dirs[direction]
+        if self.t0 is None:
+            self.t0 = now
+        for rule in self.drops:
+            if rule.direction == direction and rule.done < rule.count and self._carries(data, rule):
+                rule.seen += 1
+                if rule.seen > rule.skip:
+                    rule.done += 1
+                    d.targeted += 1
+                    return
+        for rule, duration in self.triggers:
+            if rule.direction == direction and rule.done < 1 and self._carries(data, rule):
+                rule.seen += 1
+                if rule.seen >= rule.count:
+                    rule.done = 1
+                    self.blackouts.append((now - self.t0, duration))
+        if self._in_blackout(now) or self.rng.random() < d.loss:
+            d.dropped += 1
+            return
+        if d.corrupt and self.rng.random() < d.corrupt and data:
+            b = bytearray(data)
+            i = self.rng.randrange(len(b))
+            b[i] ^= 1 << self.rng.randrange(8)
+            data = bytes(b)
+            d.corrupted += 1
+        copies = 2 if d.dup and self.rng.random() < d.dup else 1
+        d.duplicated += copies - 1
+        for _ in range(copies):
+            delay = d.delay_s + (self.rng.uniform(-d.jitter_s, d.jitter_s) if d.jitter_s else 0.0)
+            if d.reorder and self.rng.random() < d.reorder and d.held is None:
+                d.held = data  # goes out right after the next datagram of this direction
+                d.reordered += 1
+                continue
+            self._queue(now + max(delay, 0.0), data, direction)
+            if d.held is not None:
+                self._queue(now + max(delay, 0.0), d.held, direction)
+                d.held = None
+
+    def _queue(self, t: float, data: bytes, direction: str) -> None:
+        self.n += 1
+        heapq.heappush(self.queue, _Due(t, self.n, data, direction))
+
+    def _flush_due(self, now: float) -> None:
+        while self.queue and self.queue[0].t <= now:
+            due = heapq.heappop(self.queue)
+            try:
+                if due.direction == "up":
+                    self.target_sock.sendto(due.data, self.target)
+                elif self.client is not None:
+                    self.client_sock.sendto(due.data, self.client)
+                self.dirs[due.direction].sent += 1
+            except OSError:
+                pass
+
+    def run(self, eof_fd: int | None) -> None:
+        """Serve until stopped."""
+        sel = selectors.DefaultSelector()
+        sel.register(self.client_sock, selectors.EVENT_READ, "up")
+        sel.register(self.target_sock, selectors.EVENT_READ, "down")
+        if eof_fd is not None:
+            sel.register(eof_fd, selectors.EVENT_READ, "eof")
+        while not self.stop:
+            now = time.monotonic()
+            timeout = max(0.0, self.queue[0].t - now) if self.queue else 0.2
+            for key, _ in sel.select(min(timeout, 0.2)):
+                if key.data == "eof":
+                    if not os.read(eof_fd, 4096):  # type: ignore[arg-type]
+                        self.stop = True
+                    continue
+                sock = key.fileobj
+                for _ in range(256):
+                    try:
+                        data, addr = sock.recvfrom(65535)  # type: ignore[union-attr]
+                    except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                        break
+                    if key.data == "up":
+                        self.client = addr
+                    self.inject(data, key.data, time.monotonic())
+            self._flush_due(time.monotonic())
+
+    def counters(self) -> dict[str, dict[str, int]]:
+        """What happened, per direction."""
+        keys = ("sent", "dropped", "duplicated", "reordered", "corrupted", "targeted")
+        return {name: {k: getattr(d, k) for k in keys} for name, d in self.dirs.items()}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the proxy."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--listen", type=_hostport, default=("127.0.0.1", 0))
+    p.add_argument("--target", type=_hostport, required=True)
+    for name in ("loss", "dup", "reorder", "corrupt"):
+        p.add_argument(f"--{name}", type=float, default=0.0, help="probability per datagram, both ways")
+        p.add_argument(f"--{name}-up", type=float, default=None)
+        p.add_argument(f"--{name}-down", type=float, default=None)
+    p.add_argument("--delay-ms", type=float, default=0.0)
+    p.add_argument("--jitter-ms", type=float, default=0.0, help="uniform +- this, added to the delay")
+    p.add_argument("--drop", type=_parse_drop, action="append", default=[])
+    p.add_argument("--blackout", action="append", default=[], metavar="START:DURATION")
+    p.add_argument("--blackout-on", type=_parse_trigger, action="append", default=[])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--exit-on-eof", action="store_true")
+    args = p.parse_args(argv)
+
+    def direction(which: str) -> Direction:
+        def pick(name: str) -> float:
+            v = getattr(args, f"{name}_{which}")
+            return getattr(args, name) if v is None else v
+
+        return Direction(
+            loss=pick("loss"),
+            delay_s=args.delay_ms / 1000.0,
+            jitter_s=args.jitter_ms / 1000.0,
+            dup=pick("dup"),
+            reorder=pick("reorder"),
+            corrupt=pick("corrupt"),
+        )
+
+    blackouts = []
+    for text in args.blackout:
+        start, _, dur = text.partition(":")
+        blackouts.append((float(start), float(dur)))
+    proxy = FaultProxy(
+        args.listen,
+        args.target,
+        direction("up"),
+        direction("down"),
+        seed=args.seed,
+        drops=args.drop,
+        blackouts=blackouts,
+        triggers=args.blackout_on,
+    )
+    for sock in (proxy.client_sock, proxy.target_sock):
+        sock.setblocking(False)
+
+    def stop(*_: object) -> None:
+        proxy.stop = True
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    host, port = proxy.client_sock.getsockname()
+    print(f"faultproxy ready: listen={host}:{port} target={args.target[0]}:{args.target[1]}", flush=True)
+    proxy.run(0 if args.exit_on_eof else None)
+    print(json.dumps(proxy.counters()), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
