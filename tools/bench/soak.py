@@ -20,8 +20,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from perimeter_mav.runner.demo import run_sim_game  # noqa: E402
-from perimeter_mav.runner.scenario import from_mapping  # noqa: E402
+from perimeter_mav.runner.demo import run_sim_game
+from perimeter_mav.runner.scenario import from_mapping
 
 WARMUP_GAMES = 3
 
