@@ -219,8 +219,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from perimeter_mav.runner.demo import run_sim_game
     from perimeter_mav.runner.scenario import load_scenario
 
-    lockstep, speedup = _clock_args(args)
     scenario = load_scenario(str(files("mission") / "demo.toml"))
+    if args.sitl:
+        return _demo_sitl(args, scenario)
+    lockstep, speedup = _clock_args(args)
     print(f"{scenario.name}: defender quadrotor vs ground intruder on two perimeter-sim processes")
     rec = _recorder(args, scenario)
     result = _recorded(
@@ -235,6 +237,45 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             warn=_warn(args),
             defender_args=(f"--fdm={args.fdm}",),
             extra_sim_args=(f"--wind={args.wind}",) if args.wind else (),
+        ),
+    )
+    if args.rrd:
+        print(f"recording written to {args.rrd} (open it with: perimeter-mav view {args.rrd})")
+    return _finish(args, result)
+
+
+def _demo_sitl(args: argparse.Namespace, scenario: object) -> int:
+    """``demo --sitl ardupilot|px4 --sitl-dir PATH``: the demo on real SITL binaries."""
+    import os
+
+    from perimeter_mav.runner.demo import run_sitl_game
+
+    if args.lockstep:
+        raise CliError(
+            "perimeter-mav demo: --lockstep is perimeter-sim's; real SITL runs in realtime (--speedup X)"
+        )
+    env = "PMAV_ARDUPILOT_SITL" if args.sitl == "ardupilot" else "PMAV_PX4_SITL"
+    sitl_dir = args.sitl_dir or os.environ.get(env)
+    if not sitl_dir:
+        raise CliError(
+            f"perimeter-mav demo: --sitl {args.sitl} needs --sitl-dir PATH (the source tree you built) or {env}"
+        )
+    speedup = 1.0 if args.speedup is None else args.speedup
+    if not speedup > 0:
+        raise CliError(f"perimeter-mav demo: --speedup {speedup} must be > 0")
+    what = "ArduCopter + Rover" if args.sitl == "ardupilot" else "PX4 SIH quad + ackermann rover"
+    print(f"{scenario.name}: {what} SITL from {sitl_dir}, x{speedup:g}")  # type: ignore[attr-defined]
+    rec = _recorder(args, scenario)
+    result = _recorded(
+        rec,
+        lambda r: run_sitl_game(
+            scenario,  # type: ignore[arg-type]
+            autopilot=args.sitl,
+            sitl_dir=sitl_dir,
+            speedup=speedup,
+            recorder=r,
+            log=_log(args),
+            warn=_warn(args),
         ),
     )
     if args.rrd:
@@ -341,6 +382,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument(
         "--wind", metavar="SPEC", help="wind for both vehicles, e.g. 'steady=3,0,0;turb=light;seed=7'"
+    )
+    demo.add_argument(
+        "--sitl",
+        choices=["ardupilot", "px4"],
+        help="play on real SITL binaries instead (ArduCopter + Rover, or PX4 SIH quad + ackermann rover)",
+    )
+    demo.add_argument(
+        "--sitl-dir",
+        metavar="PATH",
+        help="with --sitl: the built source tree (or PMAV_ARDUPILOT_SITL / PMAV_PX4_SITL)",
     )
     demo.add_argument("--quiet", action="store_true", help="only the outcome")
     demo.set_defaults(func=_cmd_demo)

@@ -34,7 +34,6 @@ from sim.autopilot.flavour import (
     MAV_SEVERITY_WARNING,
 )
 from sim.autopilot.protocol import (
-    DEFAULT_RATES_HZ,
     MAV_CMD_LOCKSTEP_ADVANCE,
     Advance,
     Reply,
@@ -104,7 +103,7 @@ class TelemetryEncoder:
         self.protocol.state_override = state
         try:
             out = []
-            for mid in sorted(DEFAULT_RATES_HZ):
+            for mid in sorted(self.protocol.default_rates_hz):
                 m = self.protocol.build(mid)
                 if m is not None:
                     out.append(self.pack(m))
@@ -210,7 +209,7 @@ class VehicleServer:
         return _Peer(
             _new_parser(self.protocol.sysid, self.signing),
             TelemetryEncoder(self.protocol, signing=self.signing),
-            StreamSchedule(self.ap.tick_s, None if fixed else self.ap.t_s),
+            StreamSchedule(self.ap.tick_s, None if fixed else self.ap.t_s, self.protocol.default_rates_hz),
             fixed=fixed,
         )
 

@@ -29,6 +29,14 @@ TakeoffKind = Literal["command", "setpoint", "none"]
 GcsFailsafe = Literal["off", "land", "rtl"]
 GCS_FAILSAFE_CHOICES: tuple[str, ...] = ("off", "land", "rtl")
 
+_SLOW_COMMON = (
+    M.MAVLINK_MSG_ID_ATTITUDE,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+    M.MAVLINK_MSG_ID_VFR_HUD,
+)
+
 
 @dataclass(frozen=True, slots=True)
 class AutopilotProfile:
@@ -44,6 +52,9 @@ class AutopilotProfile:
     prearm_prefixes: tuple[str, ...]  # how the autopilot words a failed pre-arm check
     speed_params: tuple[tuple[str, float], ...]  # (name, factor from m/s to the parameter's unit)
     gcs_failsafe_params: dict[str, dict[str, float]]  # scenario choice -> parameters to set for the game
+    ekf_status: bool = False  # ArduPilot: readiness also needs EKF_STATUS_REPORT to show an absolute position
+    max_stream_hz: float = 50.0  # fastest telemetry the stack streams (ArduPilot: below its main loop rate)
+    slow_streams: tuple[int, ...] = ()  # default streams this stack has that the runner slows on its link
 
     @property
     def flavour(self) -> str:
@@ -71,6 +82,8 @@ ARDUPILOT_COPTER = AutopilotProfile(
     speed_params=(("WPNAV_SPEED", 100.0), ("WPNAV_SPEED_UP", 100.0), ("WPNAV_SPEED_DN", 100.0)),
     # FS_GCS_ENABLE 5: always land; 1: always RTL (SYSID_MYGCS must be our 255, the default)
     gcs_failsafe_params={"land": {"FS_GCS_ENABLE": 5.0}, "rtl": {"FS_GCS_ENABLE": 1.0}},
+    ekf_status=True,
+    slow_streams=_SLOW_COMMON,  # ArduPilot has no ODOMETRY stream (it says "No ap_message for ... 331")
 )
 ARDUPILOT_ROVER = AutopilotProfile(
     key="ardupilot-rover",
@@ -87,6 +100,9 @@ ARDUPILOT_ROVER = AutopilotProfile(
         "land": {"FS_GCS_ENABLE": 1.0, "FS_ACTION": 2.0},
         "rtl": {"FS_GCS_ENABLE": 1.0, "FS_ACTION": 1.0},
     },
+    ekf_status=True,
+    max_stream_hz=25.0,  # Rover's SCHED_LOOP_RATE is 50 Hz: faster requests are refused as "too fast"
+    slow_streams=_SLOW_COMMON,
 )
 PX4_MULTICOPTER = AutopilotProfile(
     key="px4-multicopter",
@@ -100,6 +116,7 @@ PX4_MULTICOPTER = AutopilotProfile(
     speed_params=(("MPC_XY_VEL_MAX", 1.0), ("MPC_Z_VEL_MAX_UP", 1.0), ("MPC_Z_VEL_MAX_DN", 1.0)),
     # offboard loss is always watched by PX4 (COM_OF_LOSS_T); the action: 4 land, 3 return
     gcs_failsafe_params={"land": {"COM_OBL_RC_ACT": 4.0}, "rtl": {"COM_OBL_RC_ACT": 3.0}},
+    slow_streams=(*_SLOW_COMMON, M.MAVLINK_MSG_ID_ODOMETRY),
 )
 PX4_ROVER = AutopilotProfile(
     key="px4-rover",
@@ -112,6 +129,7 @@ PX4_ROVER = AutopilotProfile(
     prearm_prefixes=("Preflight Fail", "Arming denied", "Preflight"),
     speed_params=(("RO_SPEED_LIM", 1.0),),
     gcs_failsafe_params={"land": {"COM_OBL_RC_ACT": 5.0}, "rtl": {"COM_OBL_RC_ACT": 3.0}},
+    slow_streams=(*_SLOW_COMMON, M.MAVLINK_MSG_ID_ODOMETRY),
 )
 PROFILES: dict[str, AutopilotProfile] = {
     p.key: p for p in (ARDUPILOT_COPTER, ARDUPILOT_ROVER, PX4_MULTICOPTER, PX4_ROVER)

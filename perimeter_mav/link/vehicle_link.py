@@ -236,6 +236,7 @@ class VehicleLink:
         self.origin_geo: tuple[float, float, float] | None = None  # GPS_GLOBAL_ORIGIN
         self.sys_status: SysStatus | None = None
         self.landed_state: int | None = None  # MAV_LANDED_STATE of EXTENDED_SYS_STATE
+        self.ekf_flags: int | None = None  # EKF_STATUS_REPORT flags (ArduPilot)
         self.statustexts: collections.deque[StatusText] = collections.deque(maxlen=200)
         self.acks: dict[int, list[object]] = {}
         self.params: dict[str, float] = {}
@@ -462,6 +463,8 @@ class VehicleLink:
             )
         elif mtype == "EXTENDED_SYS_STATE":
             self.landed_state = int(msg.landed_state)  # type: ignore[attr-defined]
+        elif mtype == "EKF_STATUS_REPORT":
+            self.ekf_flags = int(msg.flags)  # type: ignore[attr-defined]
         elif mtype == "TIMESYNC":
             if msg.tc1 != 0:  # type: ignore[attr-defined]
                 self.clock_sync.on_reply(msg.tc1, msg.ts1, now)  # type: ignore[attr-defined]
@@ -574,6 +577,15 @@ class VehicleLink:
             if st.text.startswith(prefix):
                 return st
         return None
+
+    @property
+    def ekf_has_position(self) -> bool | None:
+        """Whether the EKF reports an absolute position it trusts (None: no EKF_STATUS_REPORT seen)."""
+        if self.ekf_flags is None:
+            return None
+        need = M.EKF_ATTITUDE | M.EKF_VELOCITY_HORIZ | M.EKF_POS_HORIZ_ABS | M.EKF_POS_VERT_ABS
+        bad = M.EKF_CONST_POS_MODE | M.EKF_UNINITIALIZED | M.EKF_GPS_GLITCHING
+        return (self.ekf_flags & need) == need and not self.ekf_flags & bad
 
     def vehicle_time_s(self) -> float | None:
         """The vehicle's boot clock now, estimated from TIMESYNC (None before the first answer)."""

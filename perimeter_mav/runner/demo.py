@@ -36,14 +36,22 @@ def _json_default(value: object) -> object:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-def sim_homes(s: Scenario) -> tuple[str, str]:
-    """``--home`` values: the defender at the hemisphere's centre, the intruder at its start point."""
+def start_homes(s: Scenario) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Geodetic homes (lat, lon, alt AMSL): the defender at the hemisphere's centre, the intruder at its start."""
     center = GeoOrigin(*s.center)
     a0 = s.r0_m * np.array([math.cos(s.psi0_rad), math.sin(s.psi0_rad), 0.0])
-    lat, lon, alt = center.from_enu(a0)
-    d_home = f"{s.center[0]:.9f},{s.center[1]:.9f},{s.center[2]:.3f},0"
-    a_home = f"{lat:.9f},{lon:.9f},{alt:.3f},0"
-    return d_home, a_home
+    return (s.center[0], s.center[1], s.center[2]), center.from_enu(a0)
+
+
+def home_arg(home: tuple[float, float, float], heading_deg: float = 0.0) -> str:
+    """``LAT,LON,ALT,HEADING`` as perimeter-sim's and ArduPilot SITL's ``--home`` take it."""
+    return f"{home[0]:.9f},{home[1]:.9f},{home[2]:.3f},{heading_deg:g}"
+
+
+def sim_homes(s: Scenario) -> tuple[str, str]:
+    """``--home`` values: the defender at the hemisphere's centre, the intruder at its start point."""
+    d, a = start_homes(s)
+    return home_arg(d), home_arg(a)
 
 
 def play_on_links(
@@ -133,3 +141,67 @@ def run_sim_game(
         result["autopilot"] = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
         result["vehicles"] = {"defender": dp.ready_line, "intruder": ap.ready_line}
         return result
+
+
+def run_sitl_game(
+    s: Scenario,
+    *,
+    autopilot: str,
+    sitl_dir: str | Path,
+    speedup: float = 1.0,
+    recorder: Recorder | None = None,
+    log: Callable[[str], None] = print,
+    warn: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Play the scenario on real SITL vehicles started from a build, in realtime at ``speedup``.
+
+    ArduPilot: Copter defender and Rover intruder; PX4: SIH quad and ackermann rover. The vehicles are
+    always stopped afterwards, Ctrl-C included.
+    """
+    from perimeter_mav.runner.sitl import ArduPilotBuild, PX4Build, free_instance, start_ardupilot, start_px4
+
+    d_home, a_home = start_homes(s)
+    procs = []
+    try:
+        if autopilot == "ardupilot":
+            build = ArduPilotBuild.find(sitl_dir)
+            n = free_instance()
+            procs.append(
+                start_ardupilot(
+                    "defender",
+                    build,
+                    vehicle="copter",
+                    instance=n,
+                    home=home_arg(d_home),
+                    speedup=speedup,
+                    sysid=1,
+                )
+            )
+            procs.append(
+                start_ardupilot(
+                    "intruder",
+                    build,
+                    vehicle="rover",
+                    instance=free_instance(n + 1),
+                    home=home_arg(a_home),
+                    speedup=speedup,
+                    sysid=2,
+                )
+            )
+        else:
+            px4 = PX4Build.find(sitl_dir)
+            procs.append(start_px4("defender", px4, model="quad", instance=0, home=d_home, speedup=speedup))
+            procs.append(start_px4("intruder", px4, model="rover", instance=1, home=a_home, speedup=speedup))
+        log(
+            f"vehicles up: defender {procs[0].url} ({procs[0].ready_line}), intruder {procs[1].url} "
+            f"({procs[1].ready_line}); waiting for them to boot"
+        )
+        result = play_on_links(
+            s, procs[0].url, procs[1].url, lockstep=False, recorder=recorder, log=log, warn=warn
+        )
+        result["autopilot"] = {"defender": f"{autopilot} SITL", "intruder": f"{autopilot} SITL"}
+        result["vehicles"] = {"defender": procs[0].ready_line, "intruder": procs[1].ready_line}
+        return result
+    finally:
+        for p in reversed(procs):
+            p.stop()

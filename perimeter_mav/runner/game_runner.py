@@ -70,6 +70,7 @@ HEARTBEAT_HZ = 5.0  # asked of each vehicle (best effort): a disarm or mode chan
 PROGRESS_EVERY_S = 5.0  # readiness wait: a progress line this often
 PREARM_ASK_EVERY_S = 10.0  # readiness wait: MAV_CMD_RUN_PREARM_CHECKS this often (the autopilot says why)
 JUDGE_WAIT_S = 2.0  # a command whose retry was refused: how long the vehicle's state may take to show it
+READY_HOLD_S = 1.0  # both vehicles ready this long (loop time) before arming
 TAKEOFF_TOLERANCE_M = 0.3  # the climb is done within this of the takeoff altitude (or 5 % of it)
 WARNING_SEVERITY = 4  # MAV_SEVERITY_WARNING: STATUSTEXTs this severe or worse also go to the console
 
@@ -97,7 +98,7 @@ class LoopStats:
 
     def summary(self) -> dict[str, float | int | None]:
         """The loop statistics of the result JSON."""
-        wall = max(self.wall_end_s - self.wall_start_s, 1e-9)
+        wall = max(self.wall_end_s - self.wall_start_s, 1e-9) if self.wall_start_s else 0.0
 
         def pct(values: list[float], q: float) -> float | None:
             if not values:
@@ -106,9 +107,9 @@ class LoopStats:
 
         return {
             "ticks": self.ticks,
-            "rate_hz": self.ticks / wall if self.ticks else 0.0,
+            "rate_hz": self.ticks / wall if self.ticks and wall else 0.0,
             "wall_s": wall,
-            "realtime_factor": self.t_game_s / wall if self.ticks else None,
+            "realtime_factor": self.t_game_s / wall if self.ticks and wall else None,
             "decision_latency_us_median": statistics.median(self.latency_us) if self.latency_us else None,
             "decision_latency_us_p99": pct(self.latency_us, 99),
             "setpoint_age_ms_median": statistics.median(self.state_age_ms) if self.state_age_ms else None,
@@ -184,7 +185,6 @@ class GameRunner:
         # COM_OF_LOSS_T without them, ArduPilot's velocity targets time out).
         self._stream: dict[str, FloatArray] = {}
         self._stream_sent_s = 0.0
-        self._telemetry_hz = 50.0
         self.spin_s = LOCKSTEP_SPIN_S
         self._restore: list[tuple[_Agent, str, float]] = []
         self._last_hb_s = -math.inf  # GCS heartbeats: wall time (realtime) or sim time (lockstep)
@@ -358,12 +358,15 @@ class GameRunner:
             self._event(
                 f"{agent.role}: {agent.p.key} sysid {hb.sysid} comp {hb.compid} in {agent.link.mode_name}"
             )
-        # Lockstep: positions at the loop rate, aligned with the end of each advance; realtime: faster than
-        # the loop so that a fresh state is always near.
-        rate = self.s.loop_rate_hz if self.lockstep else max(self.s.loop_rate_hz * 2.0, 50.0)
-        self._telemetry_hz = rate
         for agent in self.agents:
-            link = agent.link
+            link, p = agent.link, agent.p
+            # Lockstep: positions at the loop rate, aligned with the end of each advance; realtime: faster
+            # than the loop so that a fresh state is always near (as fast as the stack streams).
+            rate = (
+                self.s.loop_rate_hz
+                if self.lockstep
+                else min(max(2.0 * self.s.loop_rate_hz, 50.0), p.max_stream_hz)
+            )
             # What the game needs, at the rates it needs; the rest of the default streams slowed to 2 Hz
             # on this link (less to decode between a state's arrival and the decision).
             link.request_interval(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, rate)
@@ -371,14 +374,9 @@ class GameRunner:
             link.request_interval(M.MAVLINK_MSG_ID_HEARTBEAT, HEARTBEAT_HZ, required=False)
             for msg_id in (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE):
                 link.request_interval(msg_id, 2.0, required=False)
-            for msg_id in (
-                M.MAVLINK_MSG_ID_ATTITUDE,
-                M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-                M.MAVLINK_MSG_ID_ODOMETRY,
-                M.MAVLINK_MSG_ID_GPS_RAW_INT,
-                M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
-                M.MAVLINK_MSG_ID_VFR_HUD,
-            ):
+            if p.ekf_status:
+                link.request_interval(M.MAVLINK_MSG_ID_EKF_STATUS_REPORT, 2.0, required=False)
+            for msg_id in p.slow_streams:
                 link.request_interval(msg_id, 2.0, required=False)
             self._request_origin(link)
             if not self.lockstep:
@@ -399,22 +397,33 @@ class GameRunner:
             missing.append("no LOCAL_POSITION_NED yet")
         if link.home is None and link.origin_geo is None:
             missing.append("no EKF origin (GPS_GLOBAL_ORIGIN / HOME_POSITION) yet")
+        if agent.p.ekf_status and not link.ekf_has_position:
+            flags = "no EKF_STATUS_REPORT yet" if link.ekf_flags is None else f"flags 0x{link.ekf_flags:x}"
+            missing.append(f"EKF has no absolute position yet ({flags})")
         if link.sys_status is not None and link.sys_status.prearm_ok is False:
             said = next((st for st in reversed(link.statustexts) if agent.p.is_prearm_text(st.text)), None)
             missing.append(f'pre-arm checks failing: "{said.text}"' if said else "pre-arm checks failing")
         return missing
 
     def wait_ready(self) -> None:
-        """Wait until both autopilots are ready to arm (see :meth:`_not_ready`), saying what is missing."""
+        """Wait until both autopilots are ready to arm (see :meth:`_not_ready`), saying what is missing.
+
+        Ready means ready for READY_HOLD_S of loop time in a row: an autopilot's pre-arm verdict can pass
+        for a moment while its estimator is still switching over (ArduPilot Rover, seen here).
+        """
         t_start = self.sim_time_s
-        wall_start = time.monotonic()
         next_progress = next_ask = next_origin = 0.0
+        ready_since: float | None = None
         while True:
             waiting = {agent.role: self._not_ready(agent) for agent in self.agents}
             waiting = {role: why for role, why in waiting.items() if why}
-            if not waiting:
+            if waiting:
+                ready_since = None
+            elif ready_since is None:
+                ready_since = self.sim_time_s
+            if ready_since is not None and self.sim_time_s - ready_since >= READY_HOLD_S:
                 break
-            elapsed = self.sim_time_s - t_start if self.lockstep else time.monotonic() - wall_start
+            elapsed = self.sim_time_s - t_start
             if elapsed >= next_origin:
                 for agent in self.agents:
                     if agent.role in waiting and agent.link.home is None and agent.link.origin_geo is None:

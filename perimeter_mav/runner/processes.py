@@ -28,19 +28,16 @@ class SimStartError(RuntimeError):
 
 
 @dataclass(slots=True)
-class SimProcess:
-    """A running ``perimeter-sim`` process."""
+class VehicleProcess:
+    """A running vehicle process (perimeter-sim, or a real SITL under the watchdog) and its endpoint."""
 
     name: str
     proc: subprocess.Popen[str]
-    host: str
-    port: int
-    ready_line: str = ""
 
     @property
     def url(self) -> str:
-        """The endpoint a client uses (the sim answers every peer that sends it a datagram)."""
-        return f"udpout:{self.host}:{self.port}"
+        """The MAVLink endpoint a client uses."""
+        raise NotImplementedError
 
     def stop(self, timeout_s: float = 5.0) -> int | None:
         """SIGTERM the process group, SIGKILL after ``timeout_s``; returns the exit code."""
@@ -58,6 +55,20 @@ class SimProcess:
                 with contextlib.suppress(OSError):
                     stream.close()
         return self.proc.returncode
+
+
+@dataclass(slots=True)
+class SimProcess(VehicleProcess):
+    """A running ``perimeter-sim`` process."""
+
+    host: str
+    port: int
+    ready_line: str = ""
+
+    @property
+    def url(self) -> str:
+        """The endpoint a client uses (the sim answers every peer that sends it a datagram)."""
+        return f"udpout:{self.host}:{self.port}"
 
 
 def start_sim(name: str, args: Sequence[str], *, timeout_s: float = 60.0) -> SimProcess:

@@ -85,6 +85,9 @@ COPTER_PARAMS = [
 ]
 ROVER_PARAMS = [
     *_COMMON,
+    ParamSpec(
+        "FS_ACTION", 2, True, 0, 4, doc="Rover failsafe action: 0 nothing, 1 RTL, 2 hold, 3/4 SmartRTL"
+    ),
     ParamSpec("CRUISE_SPEED", 2.0, False, 0.1, 100, "max_speed_mps", 1.0, "speed, m/s"),
     ParamSpec("ATC_ACCEL_MAX", 1.0, False, 0.1, 10, "max_accel_mps2", 1.0, "acceleration, m/s/s"),
     ParamSpec(
@@ -152,12 +155,16 @@ class ArduPilotFlavour(Flavour):
         )
 
     def gcs_failsafe(self, params: ParamTable) -> tuple[int, float, FailsafeAction]:
-        """FS_GCS_ENABLE with SYSID_MYGCS heartbeats and FS_GCS_TIMEOUT."""
+        """FS_GCS_ENABLE with SYSID_MYGCS heartbeats and FS_GCS_TIMEOUT (Rover: the action is FS_ACTION)."""
         mode = int(params.get("FS_GCS_ENABLE"))
         if mode == 0:
             action = FailsafeAction.NONE
+        elif self.kind == "rover":
+            action = {0: FailsafeAction.WARN, 1: FailsafeAction.RTL, 3: FailsafeAction.RTL}.get(
+                int(params.get("FS_ACTION")), FailsafeAction.HOLD
+            )
         elif mode in (4, 5, 7):
-            action = FailsafeAction.LAND if self.kind == "quad" else FailsafeAction.HOLD
+            action = FailsafeAction.LAND
         else:
             action = FailsafeAction.RTL
         return int(params.get("SYSID_MYGCS")), params.get("FS_GCS_TIMEOUT"), action

@@ -74,7 +74,11 @@ DATA_STREAM_GROUPS: dict[int, tuple[MsgId, ...]] = {
     ),
     mav.MAV_DATA_STREAM_EXTRA1: (mav.MAVLINK_MSG_ID_ATTITUDE, mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION),
     mav.MAV_DATA_STREAM_EXTRA2: (mav.MAVLINK_MSG_ID_VFR_HUD,),
-    mav.MAV_DATA_STREAM_EXTRA3: (mav.MAVLINK_MSG_ID_BATTERY_STATUS, mav.MAVLINK_MSG_ID_ODOMETRY),
+    mav.MAV_DATA_STREAM_EXTRA3: (
+        mav.MAVLINK_MSG_ID_BATTERY_STATUS,
+        mav.MAVLINK_MSG_ID_ODOMETRY,
+        mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
+    ),
 }
 
 _SENSORS = (
@@ -178,9 +182,12 @@ class StreamSchedule:
     after ``joined_s``, so a link sees the same instants whenever it joined.
     """
 
-    def __init__(self, tick_s: float, joined_s: float | None = None):
+    def __init__(
+        self, tick_s: float, joined_s: float | None = None, rates_hz: dict[MsgId, float] | None = None
+    ):
         self.tick_s = tick_s
-        self.interval_s: dict[MsgId, float] = {k: 1.0 / v for k, v in DEFAULT_RATES_HZ.items()}
+        self.defaults_hz = DEFAULT_RATES_HZ if rates_hz is None else rates_hz
+        self.interval_s: dict[MsgId, float] = {k: 1.0 / v for k, v in self.defaults_hz.items()}
         if joined_s is None:
             self._next_due_s: dict[MsgId, float] = dict.fromkeys(self.interval_s, 0.0)
         else:
@@ -190,18 +197,18 @@ class StreamSchedule:
 
     def set_interval_us(self, msg_id: MsgId, interval_us: float, now_s: float) -> bool:
         """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, > 0 interval in microseconds."""
-        if msg_id not in DEFAULT_RATES_HZ and msg_id not in OPTIONAL_MSGS:
+        if msg_id not in self.defaults_hz and msg_id not in OPTIONAL_MSGS:
             return False
         if interval_us < 0:
             self.interval_s.pop(msg_id, None)
             self._next_due_s.pop(msg_id, None)
             return True
         if interval_us == 0:
-            if msg_id not in DEFAULT_RATES_HZ:
+            if msg_id not in self.defaults_hz:
                 self.interval_s.pop(msg_id, None)
                 self._next_due_s.pop(msg_id, None)
                 return True
-            interval = 1.0 / DEFAULT_RATES_HZ[msg_id]
+            interval = 1.0 / self.defaults_hz[msg_id]
         else:
             interval = max(self.tick_s, interval_us * 1e-6)
         self.interval_s[msg_id] = interval
@@ -244,7 +251,10 @@ class VehicleProtocol:
         self.origin = origin
         self.instance = instance
         self.lockstep = lockstep
-        self.streams = StreamSchedule(autopilot.tick_s)
+        self.default_rates_hz = dict(DEFAULT_RATES_HZ)
+        if autopilot.flavour.name == "ardupilot":
+            self.default_rates_hz[mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = 2.0  # ArduPilot's own EKF summary
+        self.streams = StreamSchedule(autopilot.tick_s, rates_hz=self.default_rates_hz)
         self.mav_type = mav.MAV_TYPE_QUADROTOR if autopilot.kind == "quad" else mav.MAV_TYPE_GROUND_ROVER
         self.counters: dict[str, int] = {"ignored_target": 0, "commands": 0, "setpoints": 0}
         self.state_override: VehicleState | None = None
@@ -719,6 +729,7 @@ class VehicleProtocol:
             mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: self.gps_global_origin,
             mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
             mav.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
+            mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status_report,
         }
 
     def heartbeat(self) -> mav.MAVLink_message:
@@ -981,6 +992,25 @@ class VehicleProtocol:
         return mav.MAVLink_gps_global_origin_message(
             round(o.lat_deg * 1e7), round(o.lon_deg * 1e7), round(o.alt_m * 1000), self._time_usec()
         )
+
+    def ekf_status_report(self) -> mav.MAVLink_message | None:
+        """EKF_STATUS_REPORT (ArduPilot only): attitude only until the estimator is ready, then everything."""
+        if self.ap.flavour.name != "ardupilot":
+            return None
+        flags = mav.EKF_ATTITUDE
+        if self.ap.ready:
+            flags |= (
+                mav.EKF_VELOCITY_HORIZ
+                | mav.EKF_VELOCITY_VERT
+                | mav.EKF_POS_HORIZ_REL
+                | mav.EKF_POS_HORIZ_ABS
+                | mav.EKF_POS_VERT_ABS
+                | mav.EKF_PRED_POS_HORIZ_REL
+                | mav.EKF_PRED_POS_HORIZ_ABS
+            )
+        else:
+            flags |= mav.EKF_CONST_POS_MODE
+        return mav.MAVLink_ekf_status_report_message(flags, 0.02, 0.02, 0.02, 0.01, 0.0, 0.0)
 
     def system_time(self) -> mav.MAVLink_message:
         """SYSTEM_TIME (unix time 0: the sim has no wall clock; boot time from sim time)."""

@@ -202,3 +202,59 @@ def test_not_ready_in_time_says_why_in_the_autopilots_words(tmp_path):
     assert "not ready to arm after 40 s" in result["error"]
     assert "defender" in result["error"] and "PreArm: EKF3 still initialising" in result["error"]
     assert "intruder" not in result["error"].split(":", 1)[1]  # the intruder was ready
+
+
+def test_gcs_failsafe_option_lands_the_copter_when_the_runner_dies(tmp_path):
+    """[control] gcs_failsafe = "land": FS_GCS_ENABLE armed for the game, so a runner killed with -9 leaves a
+    copter that lands by itself (without it, ArduPilot hovers in GUIDED forever); restored after a game."""
+    from perimeter_mav.link import VehicleLink
+
+    path = tmp_path / "fs.toml"
+    path.write_text(SMALL_TOML + '[control]\ngcs_failsafe = "land"\n')
+    s = from_mapping(SMALL)
+    d_home, a_home = sim_homes(s)
+    with sim_pair(
+        _sim_args("defender", d_home, "--speedup", "4"), _sim_args("intruder", a_home, "--speedup", "4")
+    ) as (d, a):
+        out = tmp_path / "r.json"
+        proc = _play_cli(path, d.url, a.url, out)
+        try:
+            seen = _wait_for_line(proc, "game start")
+            assert any("FS_GCS_ENABLE=5" in line for line in seen), "".join(seen)
+            os.kill(proc.pid, signal.SIGKILL)  # the runner dies mid-game, no hold, no restore
+            proc.wait(10)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+        link = VehicleLink(d.url, name="observer", source_system=200)  # not SYSID_MYGCS: it feeds no failsafe
+        try:
+            link.connect(5.0)
+            link.wait_until(lambda: link.mode_name == "LAND", 10.0, "mode LAND after the GCS failsafe")
+            link.wait_until(lambda: not link.armed, 30.0, "disarm after landing")
+            assert any(st.text.startswith("GCS Failsafe") for st in link.statustexts)
+        finally:
+            link.close()
+
+
+def test_gcs_failsafe_parameters_are_restored_after_the_game(tmp_path):
+    from perimeter_mav.link import VehicleLink
+
+    s = from_mapping({**SMALL, "control": {"gcs_failsafe": "land"}})
+    d_home, a_home = sim_homes(s)
+    with sim_pair(
+        _sim_args("defender", d_home, "--lockstep"), _sim_args("intruder", a_home, "--lockstep")
+    ) as (d, a):
+        result = play_on_links(s, d.url, a.url, lockstep=True, log=lambda _m: None)
+        assert result.get("error") is None, result.get("error")
+        texts = [e["text"] for e in result["events"]]
+        assert any("FS_GCS_ENABLE=5" in t for t in texts) and any("FS_ACTION=2" in t for t in texts)
+        for sim, names in ((d, ("FS_GCS_ENABLE",)), (a, ("FS_GCS_ENABLE", "FS_ACTION"))):
+            link = VehicleLink(sim.url, name=sim.name)
+            try:
+                link.connect(5.0, pump=lambda lk=link: lk.advance(0.1))
+                for name in names:
+                    default = 0.0 if name == "FS_GCS_ENABLE" else 2.0
+                    assert link.get_param(name) == default
+            finally:
+                link.close()
