@@ -178,11 +178,17 @@ def start_ardupilot(
     speedup: float = 1.0,
     sysid: int | None = None,
     params: dict[str, float] | None = None,
+    serial0_port: int | None = None,
 ) -> SitlProcess:
-    """Start ArduCopter or Rover SITL instance ``instance`` (``-I N``) at ``home`` ("LAT,LON,ALT,HDG")."""
+    """Start ArduCopter or Rover SITL instance ``instance`` (``-I N``) at ``home`` ("LAT,LON,ALT,HDG").
+
+    SERIAL0 sends to ``127.0.0.1:serial0_port`` (default: a free port), SERIAL1 to another free port
+    (``second_endpoint``, for a second ground station).
+    """
     work = tempfile.TemporaryDirectory(prefix=f"perimeter-ardupilot-{name}-")
     cwd = Path(work.name)
-    port0, port1, port2 = free_udp_port(), free_udp_port(), free_udp_port()
+    port0 = serial0_port if serial0_port is not None else free_udp_port()
+    port1, port2 = free_udp_port(), free_udp_port()
     defaults = [str(build.defaults(vehicle))]
     if params:
         extra = cwd / "extra.parm"
