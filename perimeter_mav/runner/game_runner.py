@@ -854,8 +854,26 @@ class GameRunner:
         if "terminal_event" in result:  # interrupted / link lost / aborted: keep the reason
             outcome.pop("terminal_event", None)
         result.update(outcome)
+        result["links"] = {agent.role: self._link_summary(agent.link) for agent in self.agents}
         result["events"] = self.events
         return result
+
+    @staticmethod
+    def _link_summary(link: VehicleLink) -> dict[str, Any]:
+        """What went over one link: counts of messages, drops, repeats; the clock estimate."""
+        c = link.counters
+        rtt = link.clock_sync.rtt_s
+        return {
+            "endpoint": str(link.endpoint),
+            "rx_messages": c.rx_messages,
+            "rx_bad": c.rx_bad,
+            "rx_bad_signature": c.rx_bad_signature,
+            "rx_duplicate": c.rx_duplicate,
+            "rx_stale_position": c.rx_stale_position,
+            "tx_messages": c.tx_messages,
+            "timesync_rtt_ms": None if rtt is None else rtt * 1e3,
+            "clock_rate": link.clock_sync.rate() if link.clock_sync.ready else None,
+        }
 
     def metrics(self, terminal: dict[str, Any] | None) -> dict[str, Any]:
         """The result JSON's outcome part, with the first-order game's prediction beside it."""

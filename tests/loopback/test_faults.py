@@ -34,9 +34,15 @@ def _args(role: str, home: str, *extra: str) -> list[str]:
 
 
 def _game(
-    fault_proxy, faults_d: tuple[str, ...], faults_a: tuple[str, ...], *, lockstep: bool, speedup: float = 1.0
+    fault_proxy,
+    faults_d: tuple[str, ...],
+    faults_a: tuple[str, ...],
+    *,
+    lockstep: bool,
+    speedup: float = 1.0,
+    scenario: dict | None = None,
 ):
-    s = from_mapping(SMALL)
+    s = from_mapping(SMALL if scenario is None else scenario)
     d_home, a_home = sim_homes(s)
     clock = ("--lockstep",) if lockstep else ("--speedup", f"{speedup:g}")
     with sim_pair(_args("defender", d_home, *clock), _args("intruder", a_home, *clock)) as (d, a):
@@ -268,3 +274,26 @@ def test_started_vehicle_exits_with_its_starter():
         assert sim.proc.returncode == 0
     finally:
         sim.stop()
+
+
+def test_realtime_state_age_shows_link_delay_and_old_states_never_win(fault_proxy):
+    # 100 +- 50 ms each way: the age of the states the runner decides on is measured on the vehicle's
+    # clock (TIMESYNC), so it shows the delay; reordered positions never replace newer ones
+    # (the demo's R = 10 m game: at R = 3 m, 0.3 s of command delay can flip the outcome)
+    delay = ("--delay-ms", "100", "--jitter-ms", "50", "--seed", "5")
+    result, _ = _game(fault_proxy, delay, delay, lockstep=False, speedup=2.0, scenario={})
+    assert result.get("error") is None, result.get("error")
+    assert result["winner"] == "intruder"
+    loop = result["loop"]
+    assert 60.0 <= loop["setpoint_age_ms_median"] <= 400.0, loop
+    links = result["links"]
+    assert links["defender"]["rx_stale_position"] > 10  # reordered by the jitter, and dropped
+    assert 150.0 <= links["defender"]["timesync_rtt_ms"] <= 400.0
+
+
+def test_realtime_clean_game_decides_on_fresh_states_from_the_first_tick(fault_proxy):
+    result, _ = _game(fault_proxy, (), (), lockstep=False, speedup=1.0)
+    assert result.get("error") is None, result.get("error")
+    loop = result["loop"]
+    assert loop["setpoint_age_ms_max"] < 250.0, loop  # no stale state at the start (no warm-up in the game)
+    assert result["t_final_s"] - result["first_order"]["t_final_s"] < 2.0
