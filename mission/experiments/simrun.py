@@ -2,7 +2,7 @@
 
 This mirrors :func:`perimeter_mav.runner.demo.run_sim_game` but gives each vehicle its own extra
 arguments (the defender's airframe and autopilot parameters must not reach the rover) and wraps the links
-so that the positions the runner observes carry seeded sensor noise. Nothing in ``sim/`` or the runner is
+so that the positions the runner observes carry seeded sensor noise (the link's ``sensor`` hook). Nothing in ``sim/`` or the runner is
 changed.
 
 What varies per trial (``Variation``; all of it is off for trial-free runs and for the ``point`` model):
@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from perimeter_mav.link.vehicle_link import VehicleLink
+from perimeter_mav.link.vehicle_link import LocalState, VehicleLink
 from perimeter_mav.runner.demo import sim_homes
 from perimeter_mav.runner.game_runner import GameRunner
 from perimeter_mav.runner.processes import sim_pair
@@ -151,21 +151,16 @@ def perturbed_airframe(v: Variation, directory: Path) -> Path | None:
     return path
 
 
-class NoisyVehicleLink(VehicleLink):
-    """A VehicleLink whose LOCAL_POSITION_NED positions carry seeded white noise (the sensor model)."""
+def noisy_sensor(noise_sigma_m: float, seed: int) -> Callable[[LocalState], LocalState] | None:
+    """The sensor model of a run: seeded white noise on every position the runner receives (None: none)."""
+    if noise_sigma_m <= 0.0:
+        return None
+    rng = np.random.default_rng(seed)
 
-    def __init__(self, url: str, *, name: str, noise_sigma_m: float, seed: int) -> None:
-        """Connect like :class:`VehicleLink`; ``noise_sigma_m`` per axis, ``seed`` for the generator."""
-        super().__init__(url, name=name)
-        self._noise_sigma_m = noise_sigma_m
-        self._noise_rng = np.random.default_rng(seed)
+    def sense(state: LocalState) -> LocalState:
+        return replace(state, pos_ned_m=state.pos_ned_m + rng.normal(0.0, noise_sigma_m, 3))
 
-    def _handle(self, msg: object) -> None:
-        before = self.local
-        super()._handle(msg)
-        if self._noise_sigma_m > 0.0 and self.local is not None and self.local is not before:
-            noisy = self.local.pos_ned_m + self._noise_rng.normal(0.0, self._noise_sigma_m, 3)
-            self.local = replace(self.local, pos_ned_m=noisy)
+    return sense
 
 
 class TrajectoryRecorder:
@@ -241,11 +236,9 @@ def run_sim_varied(
         a_args.append(f"--seed={v.seed}")
         a_args.extend(wind_args)
         with sim_pair(d_args, a_args) as (dp, ap):
-            d = NoisyVehicleLink(dp.url, name="defender", noise_sigma_m=v.noise_sigma_m, seed=2 * v.seed + 1)
+            d = VehicleLink(dp.url, name="defender", sensor=noisy_sensor(v.noise_sigma_m, 2 * v.seed + 1))
             try:
-                a = NoisyVehicleLink(
-                    ap.url, name="intruder", noise_sigma_m=v.noise_sigma_m, seed=2 * v.seed + 2
-                )
+                a = VehicleLink(ap.url, name="intruder", sensor=noisy_sensor(v.noise_sigma_m, 2 * v.seed + 2))
             except BaseException:
                 d.close()
                 raise

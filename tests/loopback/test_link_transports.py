@@ -8,7 +8,7 @@ import threading
 
 import pytest
 
-from perimeter_mav.link import CommandTimeoutError, VehicleLink
+from perimeter_mav.link import SigningError, VehicleLink
 from perimeter_mav.runner.processes import start_sim
 
 pytestmark = pytest.mark.loopback
@@ -82,7 +82,9 @@ def test_signed_vehicle_accepts_only_signed_commands():
         signed.connect(10.0)
         signed.request_message(148)  # AUTOPILOT_VERSION: accepted and acknowledged
         unsigned.connect(10.0)  # it hears the (signed) heartbeats ...
-        with pytest.raises(CommandTimeoutError):  # ... but its commands are dropped by the vehicle
+        with pytest.raises(
+            SigningError, match="--signing-key"
+        ):  # ... its commands are dropped, and it says why
             unsigned.command_long(512, (148,), timeout_s=0.3, retries=1)
     finally:
         signed.close()
