@@ -26,6 +26,7 @@ from typing import Literal
 from perimeter_mav.mavwire import mavlink2 as M
 
 TakeoffKind = Literal["command", "setpoint", "none"]
+SetpointForm = Literal["velocity", "position_velocity"]
 GcsFailsafe = Literal["off", "land", "rtl"]
 GCS_FAILSAFE_CHOICES: tuple[str, ...] = ("off", "land", "rtl")
 
@@ -55,6 +56,12 @@ class AutopilotProfile:
     ekf_status: bool = False  # ArduPilot: readiness also needs EKF_STATUS_REPORT to show an absolute position
     max_stream_hz: float = 50.0  # fastest telemetry the stack streams (ArduPilot: below its main loop rate)
     slow_streams: tuple[int, ...] = ()  # default streams this stack has that the runner slows on its link
+    #: how velocity-mode game commands are sent: "velocity" (velocity only) or "position_velocity" (a
+    #: reference advancing at the commanded velocity, with the velocity as feed-forward)
+    setpoint_form: SetpointForm = "velocity"
+    #: the runner trims the commanded speed by the speed the vehicle reports (a stack whose own speed loop
+    #: does not hold the commanded speed)
+    speed_trim: bool = False
 
     @property
     def flavour(self) -> str:
@@ -117,6 +124,10 @@ PX4_MULTICOPTER = AutopilotProfile(
     # offboard loss is always watched by PX4 (COM_OF_LOSS_T); the action: 4 land, 3 return
     gcs_failsafe_params={"land": {"COM_OBL_RC_ACT": 4.0}, "rtl": {"COM_OBL_RC_ACT": 3.0}},
     slow_streams=(*_SLOW_COMMON, M.MAVLINK_MSG_ID_ODOMETRY),
+    # PX4 tracks a velocity-only setpoint on its estimated velocity, which in SIH lags and drifts (0.8 m/s
+    # commanded gave 0.74 m/s over ground, 0.62 m/s while turning); a reference position moving at that
+    # velocity, with the velocity as feed-forward, gave 0.80 m/s (docs/runner.md, "PX4")
+    setpoint_form="position_velocity",
 )
 PX4_ROVER = AutopilotProfile(
     key="px4-rover",
@@ -130,6 +141,10 @@ PX4_ROVER = AutopilotProfile(
     speed_params=(("RO_SPEED_LIM", 1.0),),
     gcs_failsafe_params={"land": {"COM_OBL_RC_ACT": 5.0}, "rtl": {"COM_OBL_RC_ACT": 3.0}},
     slow_streams=(*_SLOW_COMMON, M.MAVLINK_MSG_ID_ODOMETRY),
+    # PX4 rovers drive to an offboard position at their own cruise speed (the velocity is ignored), and
+    # hold a velocity setpoint's speed only as well as their speed loop is tuned: the SIH ackermann rover
+    # (RO_SPEED_P 0.001, feed-forward only) drove 1.3 m/s for 0.8 commanded. Velocity, trimmed.
+    speed_trim=True,
 )
 PROFILES: dict[str, AutopilotProfile] = {
     p.key: p for p in (ARDUPILOT_COPTER, ARDUPILOT_ROVER, PX4_MULTICOPTER, PX4_ROVER)

@@ -23,6 +23,7 @@ game clock starts when the game starts, and a state's age is measured on the veh
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import math
 import selectors
@@ -71,7 +72,12 @@ PROGRESS_EVERY_S = 5.0  # readiness wait: a progress line this often
 PREARM_ASK_EVERY_S = 10.0  # readiness wait: MAV_CMD_RUN_PREARM_CHECKS this often (the autopilot says why)
 JUDGE_WAIT_S = 2.0  # a command whose retry was refused: how long the vehicle's state may take to show it
 READY_HOLD_S = 1.0  # both vehicles ready this long (loop time) before arming
-TAKEOFF_TOLERANCE_M = 0.3  # the climb is done within this of the takeoff altitude (or 5 % of it)
+TAKEOFF_TOLERANCE_M = 0.3
+REFERENCE_LEASH_M = 1.0  # position_velocity form: the reference never runs farther ahead than this
+TRIM_GAIN_PER_S = 0.4  # speed trim: 1/s per unit of relative speed error
+TRIM_WINDOW_S = 0.5  # speed trim: ground speed over this much of the vehicle's time
+SETTLE_S = 1.0  # start points: within tolerance this long, and no faster than SETTLE_SPEED_MPS over it
+SETTLE_SPEED_MPS = 0.2  # the climb is done within this of the takeoff altitude (or 5 % of it)
 WARNING_SEVERITY = 4  # MAV_SEVERITY_WARNING: STATUSTEXTs this severe or worse also go to the console
 
 
@@ -187,6 +193,9 @@ class GameRunner:
         self._stream_sent_s = 0.0
         self.spin_s = LOCKSTEP_SPIN_S
         self._restore: list[tuple[_Agent, str, float]] = []
+        self._refs: dict[str, FloatArray] = {}  # position_velocity form: each player's reference
+        self._trims: dict[str, float] = {}  # speed trim gains
+        self._tracks: dict[str, collections.deque[tuple[float, FloatArray]]] = {}  # speed trim: positions
         self._last_hb_s = -math.inf  # GCS heartbeats: wall time (realtime) or sim time (lockstep)
         # realtime loop clock: vehicle seconds per wall second, and where the loop clock stood
         self._rate = 1.0
@@ -463,6 +472,23 @@ class GameRunner:
             a0[2] = s.intruder_altitude_m
         return d0, a0
 
+    def _approach_point(self, d0: FloatArray, a0: FloatArray) -> FloatArray | None:
+        """Where a ground intruder lines up: ``approach_m`` behind its start point, against its first move.
+
+        The first move is what the intruder's strategy decides at the start configuration (asked of a
+        fresh instance, so the game's strategy keeps no trace of it). None: no approach (air intruder, or
+        ``[intruder] approach_m = 0``).
+        """
+        if self.a.is_air or self.s.approach_m <= 0:
+            return None
+        probe = make_strategy("intruder", self.s.intruder_strategy, self.params)
+        cmd = probe.decide(Observation(0.0, d0, np.array([a0[0], a0[1], 0.0])))
+        u = np.array([cmd.vel_g_mps[0], cmd.vel_g_mps[1], 0.0])
+        norm = float(np.linalg.norm(u))
+        if norm < 1e-9:
+            return None
+        return a0 - self.s.approach_m * u / norm
+
     def _wait_state(self, achieved: Callable[[], bool], timeout_s: float) -> bool:
         """Step until ``achieved()`` (True) or ``timeout_s`` of loop time passes (False)."""
         end = self.sim_time_s + timeout_s
@@ -538,6 +564,9 @@ class GameRunner:
         self.wait_ready()
         d0, a0 = self.start_points()
         goals = {"defender": d0, "intruder": a0}
+        approach = self._approach_point(d0, a0)
+        if approach is not None:
+            goals["intruder"] = approach  # lined up first: a rover that cannot turn on the spot starts moving
         for agent in self.agents:
             link, p = agent.link, agent.p
             if p.stream_before_guided:
@@ -556,6 +585,7 @@ class GameRunner:
         # Climb first (air vehicles), then go to the start points. A vehicle that took off by command gets
         # no setpoint before it has reached its takeoff altitude.
         climbing = {agent.role for agent in self.agents if agent.is_air}
+        settled: collections.deque[tuple[float, FloatArray, FloatArray, bool]] = collections.deque()
         for agent in self.agents:
             if agent.role in climbing and agent.p.takeoff == "setpoint":
                 here = self.pos_g(agent)
@@ -570,13 +600,35 @@ class GameRunner:
                         self._event(f"{agent.role}: climb done at {self._altitude(agent):.2f} m")
                 else:
                     self._stream[agent.role] = goals[agent.role]
-            if not climbing:
+            if (
+                approach is not None
+                and float(np.linalg.norm((self.pos_g(self.a) - approach)[:2])) < self.s.start_tolerance_m
+            ):
+                self._event(f"intruder: lined up at {np.round(approach, 2).tolist()}, now to its start point")
+                approach = None
+                goals["intruder"] = a0
+            if not climbing and approach is None:
                 pd, pa = self.pos_g(self.d), self.pos_g(self.a)
                 vd = float(np.linalg.norm(self.d.link.local.vel_ned_mps)) if self.d.link.local else 1.0
                 va = float(np.linalg.norm(self.a.link.local.vel_ned_mps)) if self.a.link.local else 1.0
                 ed = float(np.linalg.norm(pd - d0))
                 ea = float(np.linalg.norm((pa - a0)[:2]))
-                if ed < self.s.start_tolerance_m and ea < self.s.start_tolerance_m and vd < 0.2 and va < 0.2:
+                tol = self.s.start_tolerance_m
+                inside = ed < tol and ea < tol
+                settled.append((self.sim_time_s, pd, pa, inside))
+                while settled and self.sim_time_s - settled[0][0] > SETTLE_S:
+                    settled.popleft()
+                # still: by the reported speed, or (a noisy velocity estimate, PX4 SIH) by the positions of
+                # the last SETTLE_S, all inside the tolerance and moving less than SETTLE_SPEED_MPS
+                t_w, pd_w, pa_w, _ = settled[0]
+                span = self.sim_time_s - t_w
+                calm = (
+                    span >= 0.9 * SETTLE_S
+                    and all(ok for *_, ok in settled)
+                    and float(np.linalg.norm(pd - pd_w)) < SETTLE_SPEED_MPS * span
+                    and float(np.linalg.norm((pa - pa_w)[:2])) < SETTLE_SPEED_MPS * span
+                )
+                if inside and ((vd < SETTLE_SPEED_MPS and va < SETTLE_SPEED_MPS) or calm):
                     self._event(f"both at start: defender error {ed:.3f} m, intruder error {ea:.3f} m")
                     self._stream.clear()
                     return
@@ -754,12 +806,62 @@ class GameRunner:
             a_vel[2] = RADIAL_GAIN_PER_S * (a_pos[2] - float(pa[2])) if self.a.is_air else 0.0
             self._check_fence("defender", d_pos)
             self._check_fence("intruder", a_pos)
-            self.send_velocity(self.d, d_vel)
-            t_sent = self.send_velocity(self.a, a_vel)
+            self._send_game_velocity(self.d, pd, d_vel, dcmd.vel_g_mps)
+            t_sent = self._send_game_velocity(self.a, pa, a_vel, acmd.vel_g_mps)
         else:
             self.send_setpoint(self.d, d_pos)
             t_sent = self.send_setpoint(self.a, a_pos)
         return t_sent, dcmd, acmd, d_pos, a_pos
+
+    def _send_game_velocity(
+        self, agent: _Agent, pos_g_m: FloatArray, vel_g_mps: FloatArray, tangent_g_mps: FloatArray
+    ) -> float:
+        """A game command in the form the vehicle's profile needs (velocity, or reference + feed-forward).
+
+        ``position_velocity``: a reference advances each tick by the commanded velocity, stays on the
+        hemisphere (defender) or the ground / flight level (intruder) and within REFERENCE_LEASH_M of the
+        vehicle; it goes out with the tangential velocity as feed-forward, so the vehicle's position loop
+        makes up for a lagging or biased velocity estimate and the player moves at its speed over ground.
+        ``speed_trim``: the commanded speed is scaled by a gain that drives the reported speed to it.
+        """
+        p = agent.p
+        if p.speed_trim:
+            vel_g_mps = vel_g_mps * self._trim(agent, float(np.linalg.norm(tangent_g_mps[:2])))
+        if p.setpoint_form == "velocity":
+            return self.send_velocity(agent, vel_g_mps)
+        ref = self._refs.get(agent.role)
+        ref = pos_g_m.copy() if ref is None else ref + tangent_g_mps * self.s.dt_s
+        if agent is self.d:
+            ref = ref * (self.s.R_m / max(float(np.linalg.norm(ref)), 1e-9))
+            ref[2] = max(float(ref[2]), 0.0)
+        else:
+            ref[2] = self.s.intruder_altitude_m if agent.is_air else 0.0
+        off = ref - pos_g_m
+        dist = float(np.linalg.norm(off))
+        if dist > REFERENCE_LEASH_M:
+            ref = pos_g_m + off * (REFERENCE_LEASH_M / dist)
+        self._refs[agent.role] = ref
+        return self.send_setpoint(agent, ref, tangent_g_mps)
+
+    def _trim(self, agent: _Agent, target_mps: float) -> float:
+        """Speed trim gain of an agent, in [0.4, 2]: integrates (target - ground speed) / target.
+
+        The ground speed is taken from the positions of the last TRIM_WINDOW_S (GPS-anchored), not from the
+        velocity estimate, which on PX4 SIH swings by +-0.4 m/s around the true speed.
+        """
+        g = self._trims.get(agent.role, 1.0)
+        local = agent.link.local
+        track = self._tracks.setdefault(agent.role, collections.deque())
+        if local is not None and (not track or local.t_vehicle_s > track[-1][0]):
+            track.append((local.t_vehicle_s, local.pos_ned_m[:2].copy()))
+        while track and track[-1][0] - track[0][0] > TRIM_WINDOW_S:
+            track.popleft()
+        if target_mps > 0.1 and len(track) > 1 and track[-1][0] - track[0][0] >= 0.6 * TRIM_WINDOW_S:
+            speed = float(np.linalg.norm(track[-1][1] - track[0][1])) / (track[-1][0] - track[0][0])
+            g += TRIM_GAIN_PER_S * (target_mps - speed) / target_mps * self.s.dt_s
+        g = min(max(g, 0.4), 2.0)
+        self._trims[agent.role] = g
+        return g
 
     def _terminal_record(
         self,

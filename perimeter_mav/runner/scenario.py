@@ -45,6 +45,7 @@ class Scenario:
     max_game_time_s: float = 300.0
     intruder_vehicle: Literal["rover", "quad"] = "rover"
     intruder_altitude_m: float = 1.0
+    approach_m: float = 2.0  # a ground intruder lines up this far behind its start point (0: it does not)
     takeoff_altitude_m: float = 3.0
     start_tolerance_m: float = 0.3
     start_timeout_s: float = 120.0
@@ -103,6 +104,7 @@ _LAYOUT: dict[str, dict[str, str]] = {
         "segment_m": "dl_prime_m",
         "vehicle": "intruder_vehicle",
         "altitude_m": "intruder_altitude_m",
+        "approach_m": "approach_m",
     },
     "control": {
         "mode": "command_mode",
@@ -166,6 +168,8 @@ def validate(s: Scenario) -> Scenario:
         v = getattr(s, name)
         if not _is_number(v) or not math.isfinite(v) or v <= 0:
             raise _err(keys.get(name, name), v, "a finite number > 0")
+    if not _is_number(s.approach_m) or not math.isfinite(s.approach_m) or s.approach_m < 0:
+        raise _err("intruder.approach_m", s.approach_m, "a finite number >= 0")
     for name in ("psi0_rad", "phi0_rad", "capture_radius_m"):
         v = getattr(s, name)
         if not _is_number(v) or not math.isfinite(v):

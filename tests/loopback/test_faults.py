@@ -288,7 +288,9 @@ def test_realtime_state_age_shows_link_delay_and_old_states_never_win(fault_prox
     assert 60.0 <= loop["setpoint_age_ms_median"] <= 400.0, loop
     links = result["links"]
     assert links["defender"]["rx_stale_position"] > 10  # reordered by the jitter, and dropped
-    assert 150.0 <= links["defender"]["timesync_rtt_ms"] <= 400.0
+    assert (
+        100.0 <= links["defender"]["timesync_rtt_ms"] <= 400.0
+    )  # shortest of the exchanges: 2 x (100 - 50) at least
 
 
 def test_realtime_clean_game_decides_on_fresh_states_from_the_first_tick(fault_proxy):
