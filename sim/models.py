@@ -11,10 +11,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-import numba
 import numpy as np
 
-import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
 from sim.control.position import (
     F_ACC,
     F_POS,
@@ -65,6 +63,7 @@ from sim.dynamics.airframe import (
     load_quad_airframe,
     load_rover_airframe,
 )
+from sim.dynamics.jitcache import kernel
 from sim.dynamics.quadrotor import (
     N_X,
     P_W_MIN,
@@ -97,6 +96,7 @@ from sim.dynamics.rover import (
     rover_initial_state,
     rover_step,
 )
+from sim.rotation import quat_wxyz_from_yaw, yaw_from_quat
 from sim.vehicle import MotionRef, VehicleState
 
 if TYPE_CHECKING:
@@ -135,16 +135,7 @@ _O_TOUCHED = 6  # ground contact since the last controller tick (carried across 
 _N_O = 7
 
 
-@numba.njit(cache=True)
-def _yaw_of(x: np.ndarray) -> float:
-    qw = x[6]
-    qx = x[7]
-    qy = x[8]
-    qz = x[9]
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-
-
-@numba.njit(cache=True)
+@kernel
 def quad_run(
     n_steps: int,
     dt_s: float,
@@ -193,7 +184,7 @@ def quad_run(
                         s[S_ACC + i] = 0.0
                         s[S_JERK + i] = 0.0
                     s[S_POS + 2] = 0.0
-                    s[S_YAW] = _yaw_of(x)
+                    s[S_YAW] = yaw_from_quat(x[6], x[7], x[8], x[9])
                     s[S_YAW_RATE] = 0.0
                     s[S_YAW_ACC] = 0.0
                     for i in range(4):
@@ -209,7 +200,7 @@ def quad_run(
                     so3_control(x, s, g, p, fm)
                     mix(fm, p, w_cmd)
             else:
-                shaper_reset(s, x[0:3], _yaw_of(x), True)
+                shaper_reset(s, x[0:3], yaw_from_quat(x[6], x[7], x[8], x[9]), True)
                 out[_O_LANDED] = 1.0 if on_ground else 0.0
                 for i in range(4):
                     w_cmd[i] = 0.0
@@ -229,7 +220,7 @@ def quad_run(
     out[_O_TOUCHED] = 1.0 if touched else 0.0
 
 
-@numba.njit(cache=True)
+@kernel
 def rover_run(
     n_steps: int,
     dt_s: float,
@@ -276,10 +267,6 @@ def _check_limit(name: str, value: float) -> float:
     if not (math.isfinite(v) and v > 0.0):
         raise ValueError(f"set_param({name!r}, {value!r}): accepted values are finite and > 0")
     return v
-
-
-def _quat_from_yaw(yaw_rad: float) -> np.ndarray:
-    return np.array([math.cos(0.5 * yaw_rad), 0.0, 0.0, math.sin(0.5 * yaw_rad)])
 
 
 class QuadModel:
@@ -386,8 +373,7 @@ class QuadModel:
         """Arm (controller active, rotors at least at idle) or disarm (rotor commands 0)."""
         if armed and not self._armed:
             x = self._x
-            yaw = math.atan2(2.0 * (x[6] * x[9] + x[7] * x[8]), 1.0 - 2.0 * (x[8] ** 2 + x[9] ** 2))
-            shaper_reset(self._s, x[X_POS : X_POS + 3], yaw, True)
+            shaper_reset(self._s, x[X_POS : X_POS + 3], yaw_from_quat(x[6], x[7], x[8], x[9]), True)
         self._armed = bool(armed)
 
     def command(self, ref: MotionRef) -> None:
@@ -517,7 +503,7 @@ class RoverModel:
             pos_ned_m=np.array([x[R_N], x[R_E], 0.0]),
             vel_ned_mps=np.array([v * math.cos(yaw), v * math.sin(yaw), 0.0]),
             acc_ned_mps2=np.array([x[R_ACC_N], x[R_ACC_E], 0.0]),
-            quat_wxyz=_quat_from_yaw(yaw),
+            quat_wxyz=quat_wxyz_from_yaw(yaw),
             omega_frd_radps=np.array([0.0, 0.0, x[R_R]]),
             on_ground=True,
             armed=self._armed,

@@ -35,10 +35,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
+from sim.dynamics.jitcache import kernel
 
 # ---- shaper state vector layout (float64[N_S]) ----
 S_POS = 0  # reference pos_ned_m (3)
@@ -82,13 +81,13 @@ JERK_MIN_PER_S = 2.0  # effective jerk >= 2 x max accel (per s)
 STOP_ACCEL_FRACTION = 0.9
 
 
-@numba.njit(cache=True)
+@kernel
 def wrap_pi(a: float) -> float:
     """Wrap an angle (rad) to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@numba.njit(cache=True)
+@kernel
 def sqrt_profile(err_m: float, k_per_s: float, accel_mps2: float, dt_s: float) -> float:
     """Speed (m/s, >= 0) toward a target ``err_m >= 0`` away that can brake to rest at ``accel_mps2``.
 
@@ -102,7 +101,7 @@ def sqrt_profile(err_m: float, k_per_s: float, accel_mps2: float, dt_s: float) -
     return min(v, err_m / dt_s)
 
 
-@numba.njit(cache=True)
+@kernel
 def brake_profile(err_m: float, k_per_s: float, accel_mps2: float, jerk_mps3: float, dt_s: float) -> float:
     """Speed (m/s, >= 0) toward a target ``err_m >= 0`` away from which a stop is still possible.
 
@@ -116,7 +115,7 @@ def brake_profile(err_m: float, k_per_s: float, accel_mps2: float, jerk_mps3: fl
     return min(k_per_s * err_m, v_b, err_m / dt_s)
 
 
-@numba.njit(cache=True)
+@kernel
 def lookahead_profile(
     err_m: float,
     closing_mps: float,
@@ -140,7 +139,7 @@ def lookahead_profile(
     return min(max(v, 0.0), brake_profile(err_m, k_per_s, accel_mps2, jerk_mps3, dt_s))
 
 
-@numba.njit(cache=True)
+@kernel
 def brake_slope(err_m: float, k_per_s: float, accel_mps2: float, jerk_mps3: float, dt_s: float) -> float:
     """Derivative d v / d e (1/s) of :func:`brake_profile` at ``err_m`` (the branch that is active)."""
     if err_m <= 0.0:
@@ -155,7 +154,7 @@ def brake_slope(err_m: float, k_per_s: float, accel_mps2: float, jerk_mps3: floa
     return 2.0 * accel_mps2 / (2.0 * v_b + b)
 
 
-@numba.njit(cache=True)
+@kernel
 def shaper_reset(s: np.ndarray, pos_ned_m: np.ndarray, yaw_rad: float, keep_target: bool) -> None:
     """Put the reference at rest at ``pos_ned_m`` (m) / ``yaw_rad`` (rad).
 
@@ -185,7 +184,7 @@ def shaper_reset(s: np.ndarray, pos_ned_m: np.ndarray, yaw_rad: float, keep_targ
         s[F_YAW_RATE] = 0.0
 
 
-@numba.njit(cache=True)
+@kernel
 def shaper_step(s: np.ndarray, lim: np.ndarray, dt_s: float) -> None:
     """Advance the shaped reference in ``s`` (layout ``S_*/T_*/F_*``) by one tick ``dt_s`` (s).
 

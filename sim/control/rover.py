@@ -18,11 +18,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
 from sim.control.position import STOP_ACCEL_FRACTION, sqrt_profile, wrap_pi
+from sim.dynamics.jitcache import kernel
 from sim.dynamics.rover import R_E, R_N, R_YAW, RP_AMAX, RP_ARRIVE, RP_K_HEADING, RP_K_POS, RP_RMAX, RP_VMAX
 
 RT_POS = 0  # (2)
@@ -36,7 +35,7 @@ RF_YAW_RATE = 9
 N_RT = 10
 
 
-@numba.njit(cache=True)
+@kernel
 def rover_control(x: np.ndarray, tgt: np.ndarray, rp: np.ndarray, dt_s: float, cmd: np.ndarray) -> None:
     """Speed (m/s) and yaw-rate (rad/s) commands into ``cmd[0:2]`` for the target ``tgt``.
 

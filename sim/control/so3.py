@@ -21,11 +21,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
 from sim.control.position import S_ACC, S_JERK, S_POS, S_VEL, S_YAW, S_YAW_ACC, S_YAW_RATE
+from sim.dynamics.jitcache import kernel
 from sim.dynamics.quadrotor import (
     P_DRAG_XY,
     P_DRAG_Z,
@@ -38,6 +37,7 @@ from sim.dynamics.quadrotor import (
     P_W_MAX,
     P_W_MIN,
 )
+from sim.rotation import rot_from_quat
 
 # ---- gain vector layout (float64[N_G]) ----
 G_KP_XY = 0  # N/m
@@ -78,7 +78,7 @@ def gains_vector(
     return g
 
 
-@numba.njit(cache=True)
+@kernel
 def so3_control(x: np.ndarray, s: np.ndarray, g: np.ndarray, p: np.ndarray, fm: np.ndarray) -> None:
     """Collective thrust (N) and body FRD moments (N m) into ``fm[0:4]`` tracking the reference in ``s``.
 
@@ -108,19 +108,7 @@ def so3_control(x: np.ndarray, s: np.ndarray, g: np.ndarray, p: np.ndarray, fm: 
     b3y = -ay / na
     b3z = -az / na
 
-    qw = x[6]
-    qx = x[7]
-    qy = x[8]
-    qz = x[9]
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r01 = 2.0 * (qx * qy - qw * qz)
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot_from_quat(x[6], x[7], x[8], x[9])
 
     f = -(ax * r02 + ay * r12 + az * r22)
     fm[0] = max(f, 0.0)
@@ -185,7 +173,7 @@ def so3_control(x: np.ndarray, s: np.ndarray, g: np.ndarray, p: np.ndarray, fm: 
     fm[3] = -g[G_KR_Z] * erz - g[G_KW_Z] * ewz + (wx * jy * wy - wy * jx * wx) + jz * s[S_YAW_ACC]
 
 
-@numba.njit(cache=True)
+@kernel
 def mix(fm: np.ndarray, p: np.ndarray, w_cmd: np.ndarray) -> None:
     """Rotor speed commands (rad/s) into ``w_cmd[0:4]`` for thrust/moments ``fm`` (N, N m), saturated.
 

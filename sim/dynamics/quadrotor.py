@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
 from sim.dynamics.airframe import GRAVITY_MPS2, QuadAirframe
+from sim.dynamics.jitcache import kernel
+from sim.rotation import quat_from_yaw, rot_from_quat, yaw_from_quat
 from sim.vehicle import VehicleState
 
 # ---- state vector layout (float64[N_X]) ----
@@ -116,12 +116,11 @@ def initial_state(pos_ned_m: np.ndarray, yaw_rad: float) -> np.ndarray:
     """A state vector at rest at ``pos_ned_m`` (m, NED) with heading ``yaw_rad`` (rad), rotors stopped."""
     x = np.zeros(N_X)
     x[X_POS : X_POS + 3] = pos_ned_m
-    x[X_QUAT] = math.cos(0.5 * yaw_rad)
-    x[X_QUAT + 3] = math.sin(0.5 * yaw_rad)
+    x[X_QUAT : X_QUAT + 4] = quat_from_yaw(yaw_rad)
     return x
 
 
-@numba.njit(cache=True, fastmath=False)
+@kernel
 def quad_deriv(x: np.ndarray, w_cmd: np.ndarray, p: np.ndarray, dx: np.ndarray) -> None:
     """Time derivative of the first ``N_X_RK`` state entries, written into ``dx``.
 
@@ -135,16 +134,7 @@ def quad_deriv(x: np.ndarray, w_cmd: np.ndarray, p: np.ndarray, dx: np.ndarray) 
     wx = x[10]
     wy = x[11]
     wz = x[12]
-    # rotation body FRD -> NED
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r01 = 2.0 * (qx * qy - qw * qz)
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot_from_quat(qw, qx, qy, qz)  # body FRD -> NED
 
     kf = p[P_KF]
     km = p[P_KM]
@@ -199,7 +189,7 @@ def quad_deriv(x: np.ndarray, w_cmd: np.ndarray, p: np.ndarray, dx: np.ndarray) 
         dx[13 + i] = (w_cmd[i] - x[13 + i]) / tau
 
 
-@numba.njit(cache=True)
+@kernel
 def rk4_step(
     x: np.ndarray,
     w_cmd: np.ndarray,
@@ -230,7 +220,7 @@ def rk4_step(
         x[i] /= n
 
 
-@numba.njit(cache=True)
+@kernel
 def ground_contact(x: np.ndarray) -> bool:
     """Apply the ground-contact rule in place; return True when the vehicle rests on the ground.
 
@@ -247,22 +237,14 @@ def ground_contact(x: np.ndarray) -> bool:
     x[4] = 0.0
     if x[5] > 0.0:
         x[5] = 0.0
-    qw = x[6]
-    qx = x[7]
-    qy = x[8]
-    qz = x[9]
-    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-    x[6] = math.cos(0.5 * yaw)
-    x[7] = 0.0
-    x[8] = 0.0
-    x[9] = math.sin(0.5 * yaw)
+    x[6], x[7], x[8], x[9] = quat_from_yaw(yaw_from_quat(x[6], x[7], x[8], x[9]))
     x[10] = 0.0
     x[11] = 0.0
     x[12] = 0.0
     return True
 
 
-@numba.njit(cache=True)
+@kernel
 def battery_update(x: np.ndarray, p: np.ndarray, dt_s: float) -> float:
     """Integrate drawn charge over ``dt_s`` (s) and return the terminal voltage (V).
 

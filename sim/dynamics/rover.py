@@ -16,10 +16,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-import sim.dynamics.jitcache  # noqa: F401  (side effect: drop stale numba caches first)
+from sim.dynamics.jitcache import kernel
 
 R_N = 0
 R_E = 1
@@ -50,7 +49,7 @@ def rover_initial_state(north_m: float, east_m: float, yaw_rad: float) -> np.nda
     return x
 
 
-@numba.njit(cache=True)
+@kernel
 def rover_step(x: np.ndarray, v_cmd_mps: float, r_cmd_radps: float, rp: np.ndarray, dt_s: float) -> None:
     """Advance the unicycle state ``x`` in place by ``dt_s`` (s) under speed / yaw-rate commands."""
     vmax = rp[RP_VMAX]

@@ -76,6 +76,7 @@ from sim.jsbsim.frames import (
     ned_to_geodetic,
 )
 from sim.models import LAND_PUSH_M, QuadModel, _steps_for
+from sim.rotation import yaw_from_quat
 from sim.vehicle import MotionRef, VehicleState
 from sim.wind import JSBSIM_SEVERITY, WindConfig, WindField, preset_w20_mps
 
@@ -194,10 +195,6 @@ def _controller_vectors(af: QuadAirframe) -> tuple[np.ndarray, np.ndarray]:
         max_yaw_accel_radps2=af.max_yaw_accel_radps2,
     )
     return g, lim
-
-
-def _yaw_of(x: np.ndarray) -> float:
-    return math.atan2(2.0 * (x[6] * x[9] + x[7] * x[8]), 1.0 - 2.0 * (x[8] ** 2 + x[9] ** 2))
 
 
 def _new_fdm(af: QuadAirframe, dt_s: float) -> Any:
@@ -452,7 +449,7 @@ class JSBSimQuadModel:
                 s[S_ACC : S_ACC + 3] = 0.0
                 s[S_JERK : S_JERK + 3] = 0.0
                 s[S_POS + 2] = 0.0
-                s[S_YAW] = _yaw_of(x)
+                s[S_YAW] = yaw_from_quat(x[6], x[7], x[8], x[9])
                 s[S_YAW_RATE] = 0.0
                 s[S_YAW_ACC] = 0.0
                 self._w_cmd[:] = self._p[P_W_MIN]
@@ -465,7 +462,7 @@ class JSBSimQuadModel:
                 so3_control(x, s, self._g, self._p, self._fm)
                 mix(self._fm, self._p, self._w_cmd)
         else:
-            shaper_reset(s, x[0:3], _yaw_of(x), True)
+            shaper_reset(s, x[0:3], yaw_from_quat(x[6], x[7], x[8], x[9]), True)
             self._landed = self._on_ground
             self._w_cmd[:] = 0.0
         self._touched = False

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.models import make_vehicle
+from sim.rotation import rot_from_quat, yaw_of_quat_wxyz
 from sim.vehicle import MotionRef
 from sim.wind import WindConfig
 
@@ -57,10 +58,8 @@ class Trace:
 
 
 def _yaw_tilt(q: np.ndarray) -> tuple[float, float]:
-    w, x, y, z = q
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    r22 = 1.0 - 2.0 * (x * x + y * y)
-    return yaw, math.acos(max(-1.0, min(1.0, r22)))
+    r22 = rot_from_quat(q[0], q[1], q[2], q[3])[8]
+    return yaw_of_quat_wxyz(q), math.acos(max(-1.0, min(1.0, r22)))
 
 
 def fly(

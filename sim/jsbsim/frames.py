@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from sim.dynamics.jitcache import kernel
+from sim.rotation import quat_from_rot, rot_from_euler
 
 M_PER_FT = 0.3048  # exact
 N_PER_LBF = 4.4482216152605  # exact (avoirdupois pound-force)
@@ -68,7 +70,7 @@ def geodetic_to_ned(lat_rad: float, lon_rad: float, h_m: float) -> np.ndarray:
     )
 
 
-@numba.njit(cache=True)
+@kernel
 def jsbsim_to_native(raw: np.ndarray, x: np.ndarray) -> None:
     """Fill ``x[0:13]`` (native layout: pos_ned_m, vel_ned_mps, quat_wxyz, omega_frd_radps) from ``raw``.
 
@@ -102,21 +104,7 @@ def jsbsim_to_native(raw: np.ndarray, x: np.ndarray) -> None:
     x[4] = c10 * vn + c11 * ve + c12 * vd
     x[5] = c20 * vn + c21 * ve + c22 * vd
     # body -> local-level NED from ZYX Euler angles, then into home NED
-    cph = math.cos(raw[6])
-    sph = math.sin(raw[6])
-    cth = math.cos(raw[7])
-    sth = math.sin(raw[7])
-    cps = math.cos(raw[8])
-    sps = math.sin(raw[8])
-    l00 = cth * cps
-    l01 = sph * sth * cps - cph * sps
-    l02 = cph * sth * cps + sph * sps
-    l10 = cth * sps
-    l11 = sph * sth * sps + cph * cps
-    l12 = cph * sth * sps - sph * cps
-    l20 = -sth
-    l21 = sph * cth
-    l22 = cph * cth
+    l00, l01, l02, l10, l11, l12, l20, l21, l22 = rot_from_euler(raw[6], raw[7], raw[8])
     m00 = c00 * l00 + c01 * l10 + c02 * l20
     m01 = c00 * l01 + c01 * l11 + c02 * l21
     m02 = c00 * l02 + c01 * l12 + c02 * l22
@@ -126,42 +114,8 @@ def jsbsim_to_native(raw: np.ndarray, x: np.ndarray) -> None:
     m20 = c20 * l00 + c21 * l10 + c22 * l20
     m21 = c20 * l01 + c21 * l11 + c22 * l21
     m22 = c20 * l02 + c21 * l12 + c22 * l22
-    # rotation matrix -> unit quaternion (Shepperd), scalar first, w >= 0
-    tr = m00 + m11 + m22
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        qw = 0.25 * s
-        qx = (m21 - m12) / s
-        qy = (m02 - m20) / s
-        qz = (m10 - m01) / s
-    elif m00 > m11 and m00 > m22:
-        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        qw = (m21 - m12) / s
-        qx = 0.25 * s
-        qy = (m01 + m10) / s
-        qz = (m02 + m20) / s
-    elif m11 > m22:
-        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
-        qw = (m02 - m20) / s
-        qx = (m01 + m10) / s
-        qy = 0.25 * s
-        qz = (m12 + m21) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
-        qw = (m10 - m01) / s
-        qx = (m02 + m20) / s
-        qy = (m12 + m21) / s
-        qz = 0.25 * s
-    if qw < 0.0:
-        qw = -qw
-        qx = -qx
-        qy = -qy
-        qz = -qz
-    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    x[6] = qw / n
-    x[7] = qx / n
-    x[8] = qy / n
-    x[9] = qz / n
+    # rotation matrix -> unit quaternion (Shepperd), scalar first, w >= 0, normalised
+    x[6], x[7], x[8], x[9] = quat_from_rot(m00, m01, m02, m10, m11, m12, m20, m21, m22)
     x[10] = raw[9]
     x[11] = raw[10]
     x[12] = raw[11]
