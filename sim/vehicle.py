@@ -10,6 +10,7 @@ Attitude quaternions are scalar-first ``[w, x, y, z]`` rotating body FRD vectors
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -17,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,3 +80,60 @@ class VehicleModel(Protocol):
 
     def get_params(self) -> dict[str, float]:
         """The named, settable limits and gains with their current values."""
+
+
+class ResettableModel(VehicleModel, Protocol):
+    """A :class:`VehicleModel` that can be placed, and brought back to its start for reuse between runs.
+
+    ``reset`` places the vehicle at rest (sim time, limits, arming and battery charge carry on);
+    ``reset_all`` is a fresh start: the model then behaves bit for bit like a newly built one.
+    """
+
+    @property
+    def t_s(self) -> float:
+        """Sim time (s): physics steps taken since creation (or the last ``reset_all``) times the step."""
+        ...
+
+    def reset(self, pos_ned_m: FloatArray, yaw_rad: float = 0.0) -> None:
+        """Place the vehicle at rest at ``pos_ned_m`` (m, NED) facing ``yaw_rad`` (rad); target: hold here."""
+
+    def reset_all(
+        self,
+        pos_ned_m: FloatArray,
+        yaw_rad: float = 0.0,
+        *,
+        seed: int | None = None,
+        wind_seed: int | None = None,
+    ) -> None:
+        """Back to the start, as a new model: time 0, disarmed, limits from the airframe, fresh random streams.
+
+        Then placed at ``pos_ned_m`` facing ``yaw_rad`` as :meth:`reset` does. ``seed``: the model's seed
+        from now on (None: keep it). ``wind_seed``: the turbulence seed from now on (None: the wind's own).
+        """
+
+
+def physics_steps(dt_s: float, physics_dt_s: float) -> int:
+    """``dt_s`` (s) as a whole number of physics steps of ``physics_dt_s`` (s); ValueError if it is not one."""
+    n = round(dt_s / physics_dt_s)
+    if n < 0 or abs(n * physics_dt_s - dt_s) > 1e-9 * max(1.0, abs(dt_s)):
+        raise ValueError(f"step(dt_s={dt_s!r}): not a whole number of physics steps of {physics_dt_s!r} s")
+    return int(n)
+
+
+def motion_vec3(ref: MotionRef, name: str) -> FloatArray | None:
+    """The field ``name`` of ``ref`` as a finite float64 ``(3,)`` array, or None when not given."""
+    v = getattr(ref, name)
+    if v is None:
+        return None
+    a: FloatArray = np.asarray(v, dtype=np.float64).reshape(3)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"command: MotionRef.{name} = {a!r} is not finite (use None for 'not given')")
+    return a
+
+
+def checked_limit(name: str, value: float) -> float:
+    """A settable limit's new value as a float: finite and > 0, else ValueError naming the parameter."""
+    v = float(value)
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"set_param({name!r}, {value!r}): accepted values are finite and > 0")
+    return v

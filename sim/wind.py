@@ -33,22 +33,20 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from sim.dynamics.airframe import QuadAirframe
-from sim.dynamics.quadrotor import P_WIND
-from sim.models import QuadModel, _steps_for
-from sim.vehicle import VehicleState
+from numpy.typing import NDArray
 
 __all__ = [
     "WIND_SAMPLE_HZ",
     "WindConfig",
     "WindError",
     "WindField",
-    "WindQuadModel",
     "dryden_filters",
     "parse_wind",
     "turbulence_preset",
+    "wind_grid_steps",
 ]
+
+FloatArray = NDArray[np.float64]
 
 WIND_SAMPLE_HZ = 100.0  # wind sample rate (Hz): the field is held constant between samples
 _BLOCK = 1024  # turbulence samples generated per block
@@ -64,7 +62,7 @@ class WindError(ValueError):
     """A wind specification that cannot be parsed or has out-of-range values."""
 
 
-def _vec3(values: tuple[float, ...] | list[float] | np.ndarray, name: str) -> tuple[float, float, float]:
+def _vec3(values: tuple[float, ...] | list[float] | FloatArray, name: str) -> tuple[float, float, float]:
     t = tuple(float(v) for v in values)
     if len(t) != 3 or not all(math.isfinite(v) for v in t):
         raise WindError(f"WindConfig.{name} = {values!r}: accepted: three finite numbers")
@@ -288,7 +286,7 @@ def parse_wind(spec: str | None, *, default_seed: int = 0) -> WindConfig | None:
         raise WindError(f"--wind {spec!r}: {e}; {_ACCEPTED}") from None
 
 
-def _van_loan(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+def _van_loan(a: FloatArray, b: FloatArray, dt_s: float) -> tuple[FloatArray, FloatArray]:
     """Exact discretisation of ``dx = A x dt + B dW`` (unit-intensity white noise): ``(Phi, Q_d)``."""
     from scipy.linalg import expm
 
@@ -305,7 +303,7 @@ def _van_loan(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np
 
 def dryden_filters(
     sigma_mps: float, length_m: float, speed_mps: float, dt_s: float, *, longitudinal: bool
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """One Dryden component as a discrete state-space filter: ``(Phi, chol(Q_d), C, chol(P_stationary))``.
 
     ``x_{k+1} = Phi x_k + chol(Q_d) n_k`` with ``n_k ~ N(0, I)``, output ``y_k = C x_k`` (m/s) with
@@ -331,6 +329,15 @@ def dryden_filters(
     lq = np.linalg.cholesky(q + jitter * np.eye(q.shape[0]))
     lp = np.linalg.cholesky(p + jitter * np.eye(p.shape[0]))
     return phi, lq, c, lp
+
+
+def wind_grid_steps(physics_hz: float) -> int:
+    """Physics steps per wind sample for a plant at ``physics_hz`` (Hz): the 100 Hz grid in whole steps.
+
+    A plant samples ``WindField(config, physics_hz / wind_grid_steps(physics_hz))`` at index
+    ``counter // wind_grid_steps(physics_hz)``, ``counter`` being its physics steps since creation.
+    """
+    return max(1, round(physics_hz / WIND_SAMPLE_HZ))
 
 
 class WindField:
@@ -371,7 +378,7 @@ class WindField:
         self._block_start = 0
         self._block = np.zeros((0, 3))
 
-    def _generate(self, n: int) -> np.ndarray:
+    def _generate(self, n: int) -> FloatArray:
         """The next ``n`` turbulence samples (m/s, NED); scalar loops (1- and 2-state filters)."""
         out = np.empty((n, 3))
         noise = self._rng.standard_normal((n, 5))
@@ -396,10 +403,10 @@ class WindField:
                     y[k] = c0 * x0 + c1 * x1
                     x0, x1 = p00 * x0 + p01 * x1 + e0, p10 * x0 + p11 * x1 + e1
                 self._x[i] = np.array([x0, x1])
-        ned: np.ndarray = out @ self._uvw_to_ned.T
+        ned: FloatArray = out @ self._uvw_to_ned.T
         return ned
 
-    def turbulence_ned_mps(self, k: int) -> np.ndarray:
+    def turbulence_ned_mps(self, k: int) -> FloatArray:
         """The Dryden turbulence (m/s, NED) at sample index ``k`` (>= the first index not yet discarded)."""
         if not self._turb:
             return np.zeros(3)
@@ -408,72 +415,19 @@ class WindField:
         while k >= self._block_start + len(self._block):
             self._block_start += len(self._block)
             self._block = self._generate(_BLOCK)
-        sample: np.ndarray = self._block[k - self._block_start]
+        sample: FloatArray = self._block[k - self._block_start]
         return sample
 
     def sample_time_s(self, k: int) -> float:
         """Sim time (s) of sample ``k``."""
         return k * self.dt_s
 
-    def wind_ned_mps(self, k: int) -> np.ndarray:
+    def wind_ned_mps(self, k: int) -> FloatArray:
         """Total wind (m/s, NED) at sample ``k``: steady + gust + turbulence."""
         g = self.config.gust_ned_mps(self.sample_time_s(k))
-        total: np.ndarray = self._steady + np.array(g) + self.turbulence_ned_mps(k)
+        total: FloatArray = self._steady + np.array(g) + self.turbulence_ned_mps(k)
         return total
 
-    def series(self, n: int) -> np.ndarray:
+    def series(self, n: int) -> FloatArray:
         """The first ``n`` samples of the total wind as an ``(n, 3)`` array (for analysis and tests)."""
         return np.array([self.wind_ned_mps(k) for k in range(n)])
-
-
-class WindQuadModel(QuadModel):
-    """The native quadrotor (:class:`sim.models.QuadModel`) flying in a :class:`WindConfig`'s wind.
-
-    The wind enters the native model's body drag as the air-relative velocity ``v - wind``
-    (``sim.dynamics.quadrotor.P_WIND``). :meth:`step` splits its physics steps at the wind grid
-    (``WIND_SAMPLE_HZ``, counted in physics steps since creation), sets the wind sample for each piece
-    and runs the jitted kernel on it, so the result does not depend on how ``step()`` is chunked and the
-    same seed gives the same trajectory bit for bit. ``state.extra`` adds ``wind_{north,east,down}_mps``.
-    """
-
-    fdm_name = "native"
-
-    def __init__(
-        self,
-        airframe: QuadAirframe,
-        physics_hz: float = 1000.0,
-        seed: int | None = None,
-        *,
-        wind: WindConfig,
-    ) -> None:
-        """Build the native quad with wind; ``wind.seed`` seeds the turbulence."""
-        super().__init__(airframe, physics_hz=physics_hz, seed=seed)
-        self.wind = wind
-        self._wind_every = max(1, round(physics_hz / WIND_SAMPLE_HZ))
-        self._field = WindField(wind, physics_hz / self._wind_every)
-
-    def step(self, dt_s: float) -> None:
-        """Advance by ``dt_s`` (s), a whole number of physics steps, updating the wind on its grid."""
-        n = _steps_for(dt_s, self.physics_dt_s)
-        while n > 0:
-            c = int(self._counter[0])
-            k = c // self._wind_every
-            self._p[P_WIND : P_WIND + 3] = self._field.wind_ned_mps(k)
-            m = min(n, (k + 1) * self._wind_every - c)
-            super().step(m * self.physics_dt_s)
-            n -= m
-
-    @property
-    def wind_ned_mps(self) -> np.ndarray:
-        """The wind (m/s, NED) acting in the last physics step."""
-        return self._p[P_WIND : P_WIND + 3].copy()
-
-    @property
-    def state(self) -> VehicleState:
-        """:attr:`QuadModel.state` with the current wind in ``extra``."""
-        st: VehicleState = QuadModel.state.fget(self)  # type: ignore[attr-defined]
-        w = self._p[P_WIND : P_WIND + 3]
-        st.extra["wind_north_mps"] = float(w[0])
-        st.extra["wind_east_mps"] = float(w[1])
-        st.extra["wind_down_mps"] = float(w[2])
-        return st

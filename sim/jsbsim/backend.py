@@ -1,8 +1,9 @@
 """The quadrotor on JSBSim: rigid body, atmosphere, wind and ground reactions from JSBSim 1.3.3.
 
-:class:`JSBSimQuadModel` implements :class:`sim.vehicle.VehicleModel` like :class:`sim.models.QuadModel`
-and runs the SAME reference shaper, SO(3) controller and mixer (``sim.control``, called as they are), the
-same land-detection rule and the same parameter names; only the dynamics underneath differ:
+:class:`JSBSimQuadPlant` is a plant (:class:`sim.quad_vehicle.QuadPlant`): rotor commands in, state
+out. The controller is the same component as on the native backend (:class:`sim.control.quad.QuadController`,
+its one kernel :func:`~sim.control.quad.controller_tick` called from this plant's loop at the controller
+rate); only the dynamics underneath differ:
 
 - JSBSim (``aircraft/quad_paper/quad_paper.xml``, on the non-rotating sphere ``aircraft/flat_planet.xml``
   with g = 9.80665 m/s^2) integrates the 6-DOF rigid body with its own integrators (JSBSim defaults:
@@ -20,8 +21,8 @@ same land-detection rule and the same parameter names; only the dynamics underne
 Wind (:class:`sim.wind.WindConfig`): steady wind and the Dryden turbulence of :class:`sim.wind.WindField`
 go into JSBSim's ``atmosphere/wind-{north,east,down}-fps`` (updated on the 100 Hz wind grid); the
 1-cosine gust is JSBSim's own ``atmosphere/cosine-gust`` (local frame, ramp-up = ramp-down = T/2,
-started at ``gust_start_s``). JSBSim's own Milspec/Tustin turbulence is left off: it scales with
-airspeed and nearly vanishes at hover.
+started at ``gust_start_s``). JSBSim's own Milspec/Tustin turbulence is left off unless asked for
+(``jsbturb=``): it scales with airspeed and nearly vanishes at hover.
 """
 
 from __future__ import annotations
@@ -36,30 +37,15 @@ from typing import Any
 
 import numpy as np
 
-from sim.control.position import (
-    F_POS,
-    N_S,
-    S_ACC,
-    S_JERK,
-    S_POS,
-    S_VEL,
-    S_YAW,
-    S_YAW_ACC,
-    S_YAW_RATE,
-    T_POS,
-    limits_vector,
-    shaper_reset,
-    shaper_step,
-)
-from sim.control.so3 import gains_vector, mix, so3_control
+from sim.control.quad import C_TOUCHED, C_W, QuadController, controller_tick
 from sim.dynamics.airframe import GRAVITY_MPS2, QuadAirframe
 from sim.dynamics.quadrotor import (
     N_X,
     P_KF,
     P_KM,
-    P_W_MIN,
+    ROTOR_X,
+    ROTOR_Y,
     X_CHARGE,
-    X_POS,
     X_ROTOR,
     battery_update,
     initial_state,
@@ -75,20 +61,15 @@ from sim.jsbsim.frames import (
     jsbsim_to_native,
     ned_to_geodetic,
 )
-from sim.models import LAND_PUSH_M, QuadModel, _steps_for
-from sim.rotation import yaw_from_quat
-from sim.vehicle import MotionRef, VehicleState
-from sim.wind import JSBSIM_SEVERITY, WindConfig, WindField, preset_w20_mps
+from sim.vehicle import FloatArray, IntArray, VehicleState
+from sim.wind import JSBSIM_SEVERITY, WindConfig, WindField, preset_w20_mps, wind_grid_steps
 
-__all__ = ["AIRCRAFT_DIR", "PLANET_FILE", "JSBSimError", "JSBSimQuadModel", "aircraft_xml_values"]
+__all__ = ["AIRCRAFT_DIR", "PLANET_FILE", "JSBSimError", "JSBSimQuadPlant", "aircraft_xml_values"]
 
 PKG_DIR = Path(__file__).resolve().parent
 AIRCRAFT_DIR = PKG_DIR / "aircraft"
 AIRCRAFT_NAME = "quad_paper"
 PLANET_FILE = AIRCRAFT_DIR / "flat_planet.xml"
-_ROTOR_SPIN = (1.0, 1.0, -1.0, -1.0)  # +1 CCW (positive yaw reaction), PX4 quad X numbering
-_ROTOR_X = (1.0, -1.0, 1.0, -1.0)  # body FRD x / d
-_ROTOR_Y = (1.0, -1.0, -1.0, 1.0)  # body FRD y / d
 _CONTACT_K_N_PER_M = 5000.0  # per contact (matches the XML)
 N_PER_M_TO_LBF_PER_FPS = M_PER_FT / N_PER_LBF  # (N s/m) -> (lbf s/ft)
 
@@ -149,8 +130,8 @@ def _derived_aircraft_dir(af: QuadAirframe) -> Path | None:
         loc = root.find(f"external_reactions/force[@name='rotor{i}']/location")
         assert loc is not None
         # structural frame: x aft (= -x_FRD), y right, z up
-        loc.find("x").text = repr(-_ROTOR_X[i] * d)  # type: ignore[union-attr]
-        loc.find("y").text = repr(_ROTOR_Y[i] * d)  # type: ignore[union-attr]
+        loc.find("x").text = repr(-ROTOR_X[i] * d)  # type: ignore[union-attr]
+        loc.find("y").text = repr(ROTOR_Y[i] * d)  # type: ignore[union-attr]
     for contact in root.findall("ground_reactions/contact"):
         loc = contact.find("location")
         assert loc is not None
@@ -165,36 +146,6 @@ def _derived_aircraft_dir(af: QuadAirframe) -> Path | None:
     (out / AIRCRAFT_NAME).mkdir()
     tree.write(out / AIRCRAFT_NAME / f"{AIRCRAFT_NAME}.xml")
     return out
-
-
-def _controller_vectors(af: QuadAirframe) -> tuple[np.ndarray, np.ndarray]:
-    """The SO(3) gain vector and the shaper limit vector of an airframe (``sim.control`` layouts)."""
-    g = gains_vector(
-        kp_xy_n_per_m=af.kp_xy_n_per_m,
-        kp_z_n_per_m=af.kp_z_n_per_m,
-        kv_xy_ns_per_m=af.kv_xy_ns_per_m,
-        kv_z_ns_per_m=af.kv_z_ns_per_m,
-        kr_xy_nm_per_rad=af.kr_xy_nm_per_rad,
-        kr_z_nm_per_rad=af.kr_z_nm_per_rad,
-        kw_xy_nms_per_rad=af.kw_xy_nms_per_rad,
-        kw_z_nms_per_rad=af.kw_z_nms_per_rad,
-        max_tilt_deg=af.max_tilt_deg,
-    )
-    lim = limits_vector(
-        max_speed_xy_mps=af.max_speed_xy_mps,
-        max_speed_up_mps=af.max_speed_up_mps,
-        max_speed_down_mps=af.max_speed_down_mps,
-        max_accel_xy_mps2=af.max_accel_xy_mps2,
-        max_accel_z_mps2=af.max_accel_z_mps2,
-        max_yaw_rate_radps=af.max_yaw_rate_radps,
-        shaper_kpos_xy_per_s=af.shaper_kpos_xy_per_s,
-        shaper_kpos_z_per_s=af.shaper_kpos_z_per_s,
-        shaper_kvel_per_s=af.shaper_kvel_per_s,
-        max_jerk_xy_mps3=af.max_jerk_xy_mps3,
-        max_jerk_z_mps3=af.max_jerk_z_mps3,
-        max_yaw_accel_radps2=af.max_yaw_accel_radps2,
-    )
-    return g, lim
 
 
 def _new_fdm(af: QuadAirframe, dt_s: float) -> Any:
@@ -225,35 +176,29 @@ def _new_fdm(af: QuadAirframe, dt_s: float) -> Any:
     return fdm
 
 
-class JSBSimQuadModel:
-    """The quadrotor with JSBSim dynamics under the native SO(3) controller (implements ``VehicleModel``).
+class JSBSimQuadPlant:
+    """JSBSim's rigid body, atmosphere and gear behind :class:`sim.quad_vehicle.QuadPlant`."""
 
-    Same constructor arguments, methods, parameter names and ``VehicleState.extra`` keys as
-    :class:`sim.models.QuadModel` (``command``, ``set_param``, ``get_params``, ``reference`` and
-    ``set_armed`` are QuadModel's own methods, operating on the same shaper/limit arrays), plus ``wind``.
-    """
-
-    kind = "quad"
     fdm_name = "jsbsim"
 
-    def __init__(
-        self,
-        airframe: QuadAirframe,
-        physics_hz: float = 1000.0,
-        seed: int | None = None,
-        wind: WindConfig | None = None,
-    ) -> None:
-        """Build the JSBSim quad from a validated airframe; ``physics_hz`` in [500, 100000] Hz."""
-        if not (math.isfinite(physics_hz) and 500.0 <= physics_hz <= 100000.0):
-            raise ValueError(f"physics_hz = {physics_hz!r}: accepted range [500, 100000] Hz for the quad")
+    def __init__(self, airframe: QuadAirframe, physics_hz: float, wind: WindConfig | None) -> None:
+        """Load JSBSim with the airframe's aircraft; ``wind``: steady + Dryden + gust, JSBSim turbulence."""
         self.airframe = airframe
-        self.seed = seed
-        self.wind = wind
+        self.physics_hz = physics_hz
         self.physics_dt_s = 1.0 / physics_hz
-        self.ctrl_every = max(1, round(physics_hz / airframe.control_hz))
-        self._p = quad_param_vector(airframe)
-        self._g, self._lim = _controller_vectors(airframe)
-        self._fdm = _new_fdm(airframe, self.physics_dt_s)
+        self.p = quad_param_vector(airframe)
+        self._kf_lbf = float(self.p[P_KF]) / N_PER_LBF
+        self._km_lbft = float(self.p[P_KM]) / NM_PER_LBFT
+        self._motor_decay = math.exp(-self.physics_dt_s / airframe.motor_time_constant_s)
+        self._wind_every = wind_grid_steps(physics_hz)  # the 100 Hz wind grid in physics steps
+        self.x: FloatArray = np.zeros(N_X)
+        self._raw = np.zeros(N_RAW)
+        self._acc = np.zeros(3)
+        self.reset_all(wind)
+
+    def reset_all(self, wind: WindConfig | None) -> None:
+        """As built: a new JSBSim instance (integrators, atmosphere, random streams from scratch), no charge drawn."""
+        self._fdm = _new_fdm(self.airframe, self.physics_dt_s)
         pm = self._fdm.get_property_manager()
 
         def node(path: str) -> Any:
@@ -269,13 +214,8 @@ class JSBSimQuadModel:
         self._wow_node = node("gear/wow")
         self._wind_nodes = [node(f"atmosphere/wind-{a}-fps") for a in ("north", "east", "down")]
         self._total_wind_nodes = [node(f"atmosphere/total-wind-{a}-fps") for a in ("north", "east", "down")]
-        self._raw = np.zeros(N_RAW)
-        self._kf_lbf = float(self._p[P_KF]) / N_PER_LBF
-        self._km_lbft = float(self._p[P_KM]) / NM_PER_LBFT
-        self._motor_decay = math.exp(-self.physics_dt_s / airframe.motor_time_constant_s)
-        # wind: the 100 Hz grid in physics steps, its field and the gust trigger
-        self._wind_every = max(1, round(physics_hz / 100.0))
-        self._field = None if wind is None or wind.is_calm else WindField(wind, physics_hz / self._wind_every)
+        has_wind = wind is not None and not wind.is_calm
+        self._field = WindField(wind, self.physics_hz / self._wind_every) if has_wind else None
         self._gust_started = False
         if wind is not None and wind.jsbsim_turbulence != "none":
             # JSBSim's own Milspec (Dryden) turbulence: scales with airspeed, near zero at hover
@@ -284,51 +224,25 @@ class JSBSimQuadModel:
             w20_fps = preset_w20_mps(wind.jsbsim_turbulence) / M_PER_FT
             self._fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = w20_fps
             self._fdm["atmosphere/turbulence/milspec/severity"] = JSBSIM_SEVERITY[wind.jsbsim_turbulence]
-        self._counter = 0
-        self._s = np.zeros(N_S)
-        self._w_cmd = np.zeros(4)
-        self._fm = np.zeros(4)
-        self._x = np.zeros(N_X)
-        self._acc = np.zeros(3)
-        self._armed = False
+        self.x[:] = 0.0
+        self._acc[:] = 0.0
         self._on_ground = True
-        self._touched = True
-        self._landed = False
-        self._batt_v = airframe.battery_full_v
-        self.reset(np.zeros(3), 0.0)
-
-    # ---- shared with QuadModel: its own methods on the same shaper / limit / state arrays ----
-    def command(self, ref: MotionRef) -> None:
-        """Set the motion target (NED; None = not given): :meth:`sim.models.QuadModel.command`."""
-        QuadModel.command(self, ref)  # type: ignore[arg-type]
-
-    def set_param(self, name: str, value: float) -> None:
-        """Set a named limit (units in the name): :meth:`sim.models.QuadModel.set_param`."""
-        QuadModel.set_param(self, name, value)  # type: ignore[arg-type]
-
-    def get_params(self) -> dict[str, float]:
-        """The settable limits with their current values: :meth:`sim.models.QuadModel.get_params`."""
-        return QuadModel.get_params(self)  # type: ignore[arg-type]
-
-    def set_armed(self, armed: bool) -> None:
-        """Arm (controller active, rotors >= idle) or disarm: :meth:`sim.models.QuadModel.set_armed`."""
-        QuadModel.set_armed(self, armed)  # type: ignore[arg-type]
+        self._batt_v = self.airframe.battery_full_v
 
     @property
-    def reference(self) -> MotionRef:
-        """The shaped reference the SO(3) controller tracks: :attr:`sim.models.QuadModel.reference`."""
-        ref: MotionRef = QuadModel.reference.fget(self)  # type: ignore[attr-defined]
-        return ref
+    def fdm(self) -> Any:
+        """The ``jsbsim.FGFDMExec`` instance (for inspection: properties, loaded mass and inertia)."""
+        return self._fdm
 
     # ---- JSBSim I/O ----
     def _read_state(self) -> None:
         raw = self._raw
         for i, n in enumerate(self._raw_nodes):
             raw[i] = n.get_double_value()
-        jsbsim_to_native(raw, self._x)
+        jsbsim_to_native(raw, self.x)
 
     def _write_rotors(self) -> None:
-        w = self._x[X_ROTOR : X_ROTOR + 4]
+        w = self.x[X_ROTOR : X_ROTOR + 4]
         kf = self._kf_lbf
         s0 = w[0] * w[0]
         s1 = w[1] * w[1]
@@ -340,17 +254,18 @@ class JSBSimQuadModel:
         self._rotor_nodes[3].set_double_value(kf * s3)
         self._yaw_node.set_double_value(self._km_lbft * (s0 + s1 - s2 - s3))
 
-    def _update_wind(self) -> None:
-        """At a wind-grid boundary: steady + turbulence into JSBSim's wind, start the cosine gust once."""
+    def _update_wind(self, step: int) -> None:
+        """At a wind-grid boundary (physics step ``step``): steady + turbulence into JSBSim, the gust once."""
         field = self._field
-        if field is None or self._counter % self._wind_every != 0:
+        if field is None or step % self._wind_every != 0:
             return
         cfg = field.config
-        k = self._counter // self._wind_every
+        k = step // self._wind_every
         w = np.array(cfg.steady_ned_mps) + field.turbulence_ned_mps(k)
         for i in range(3):
             self._wind_nodes[i].set_double_value(float(w[i]) / M_PER_FT)
-        if not self._gust_started and cfg.gust_duration_s > 0.0 and self.t_s >= cfg.gust_start_s - 1e-12:
+        t_s = step * self.physics_dt_s
+        if not self._gust_started and cfg.gust_duration_s > 0.0 and t_s >= cfg.gust_start_s - 1e-12:
             a = np.array(cfg.gust_amplitude_ned_mps)
             mag = float(np.linalg.norm(a))
             if mag > 0.0:
@@ -367,25 +282,19 @@ class JSBSimQuadModel:
                 fdm["atmosphere/cosine-gust/start"] = 1
             self._gust_started = True
 
-    # ---- VehicleModel ----
-    def reset(self, pos_ned_m: np.ndarray, yaw_rad: float = 0.0) -> None:
-        """Place the vehicle at rest at ``pos_ned_m`` (m, NED; z <= 0) facing ``yaw_rad`` (rad).
+    # ---- QuadPlant ----
+    def place(self, pos_ned_m: FloatArray, yaw_rad: float, rotor_radps: float) -> None:
+        """At rest at ``pos_ned_m`` (m, NED) facing ``yaw_rad`` (rad), rotors at ``rotor_radps``; charge kept.
 
-        Same semantics as :meth:`sim.models.QuadModel.reset`: reference and target hold here; sim time
-        keeps running; armed in the air, the rotors start at hover speed. JSBSim is re-initialised at the
-        matching geodetic position (``run_ic`` with the rotor forces already applied).
+        JSBSim is re-initialised at the matching geodetic position (``run_ic`` with the rotor forces
+        already applied, so the first step has the right forces).
         """
-        pos = np.asarray(pos_ned_m, dtype=np.float64).reshape(3)
-        if not np.all(np.isfinite(pos)) or pos[2] > 0.0:
-            raise ValueError(f"reset(pos_ned_m={pos!r}): accepted: finite, z_ned <= 0 (ground at 0)")
-        charge = self._x[X_CHARGE]
-        self._x = initial_state(pos, float(yaw_rad))
-        self._x[X_CHARGE] = charge
-        airborne = pos[2] < 0.0
-        if self._armed and airborne:
-            self._x[X_ROTOR : X_ROTOR + 4] = self.airframe.hover_rotor_speed_radps
-        self._w_cmd[:] = self._x[X_ROTOR : X_ROTOR + 4]
-        lat, lon, h = ned_to_geodetic(pos)
+        x = self.x
+        charge = x[X_CHARGE]
+        x[:] = initial_state(pos_ned_m, yaw_rad)
+        x[X_CHARGE] = charge
+        x[X_ROTOR : X_ROTOR + 4] = rotor_radps
+        lat, lon, h = ned_to_geodetic(pos_ned_m)
         fdm = self._fdm
         fdm["ic/terrain-elevation-ft"] = 0.0
         fdm["ic/lat-geod-rad"] = lat
@@ -398,82 +307,21 @@ class JSBSimQuadModel:
             fdm[name] = 0.0
         self._write_rotors()
         if not fdm.run_ic():
-            raise JSBSimError(f"JSBSim run_ic() failed at reset(pos_ned_m={pos!r})")
+            raise JSBSimError(f"JSBSim run_ic() failed at reset(pos_ned_m={pos_ned_m!r})")
         self._read_state()
         self._acc[:] = 0.0
-        self._on_ground = not airborne
-        self._touched = self._on_ground
-        self._landed = False
+        self._on_ground = not pos_ned_m[2] < 0.0
         self._batt_v = self.airframe.battery_full_v
-        shaper_reset(self._s, self._x[X_POS : X_POS + 3], float(yaw_rad), False)
 
     @property
-    def t_s(self) -> float:
-        """Sim time (s): physics steps taken times the physics step."""
-        return self._counter * self.physics_dt_s
+    def on_ground(self) -> bool:
+        """JSBSim's weight-on-wheels in the last physics step (or since placed)."""
+        return bool(self._on_ground)
 
-    @property
-    def state(self) -> VehicleState:
-        """Ground-truth state at the current sim time (arrays are copies), as :class:`QuadModel` reports it."""
-        st = quad_vehicle_state(
-            self.t_s,
-            self._x,
-            self._p,
-            acc_ned_mps2=self._acc,
-            on_ground=self._on_ground,
-            armed=self._armed,
-            battery_v=self._batt_v,
-        )
-        extra = st.extra
-        if self.wind is not None:  # JSBSim's total wind: steady + turbulence + cosine gust
-            extra["wind_north_mps"] = float(self._total_wind_nodes[0].get_double_value() * M_PER_FT)
-            extra["wind_east_mps"] = float(self._total_wind_nodes[1].get_double_value() * M_PER_FT)
-            extra["wind_down_mps"] = float(self._total_wind_nodes[2].get_double_value() * M_PER_FT)
-        return st
-
-    def _control_tick(self) -> None:
-        """One controller tick: shaper, land latch, SO(3) + mixer (the rule of ``sim.models.quad_run``)."""
-        s = self._s
-        x = self._x
-        if self._armed:
-            shaper_step(s, self._lim, self.physics_dt_s * self.ctrl_every)
-            ground_target = s[F_POS] > 0.5 and s[T_POS + 2] >= 0.0
-            on_ref_ground = ground_target or s[S_POS + 2] >= 0.0
-            if self._touched and on_ref_ground:
-                self._landed = True
-            if self._landed and not on_ref_ground:
-                self._landed = False  # a target above the ground: take off again
-            if self._landed:
-                s[S_POS : S_POS + 3] = x[0:3]
-                s[S_VEL : S_VEL + 3] = 0.0
-                s[S_ACC : S_ACC + 3] = 0.0
-                s[S_JERK : S_JERK + 3] = 0.0
-                s[S_POS + 2] = 0.0
-                s[S_YAW] = yaw_from_quat(x[6], x[7], x[8], x[9])
-                s[S_YAW_RATE] = 0.0
-                s[S_YAW_ACC] = 0.0
-                self._w_cmd[:] = self._p[P_W_MIN]
-            elif s[S_POS + 2] >= 0.0:
-                s[S_POS + 2] = LAND_PUSH_M
-                so3_control(x, s, self._g, self._p, self._fm)
-                s[S_POS + 2] = 0.0
-                mix(self._fm, self._p, self._w_cmd)
-            else:
-                so3_control(x, s, self._g, self._p, self._fm)
-                mix(self._fm, self._p, self._w_cmd)
-        else:
-            shaper_reset(s, x[0:3], yaw_from_quat(x[6], x[7], x[8], x[9]), True)
-            self._landed = self._on_ground
-            self._w_cmd[:] = 0.0
-        self._touched = False
-
-    def step(self, dt_s: float) -> None:
-        """Advance physics and controllers by ``dt_s`` (s), a whole number of physics steps."""
-        n = _steps_for(dt_s, self.physics_dt_s)
-        if n == 0:
-            return
-        x = self._x
-        p = self._p
+    def run(self, n_steps: int, counter: IntArray, ctl: QuadController) -> None:
+        """Advance ``n_steps`` physics steps (``counter[0]`` counts them), ``ctl``'s kernel at its rate."""
+        x = self.x
+        p = self.p
         fdm_run = self._fdm.run
         dt = self.physics_dt_s
         decay = self._motor_decay
@@ -483,54 +331,77 @@ class JSBSimQuadModel:
         set_yaw = self._yaw_node.set_double_value
         get_wow = self._wow_node.get_double_value
         vel_nodes = self._vel_nodes
-        ctrl_every = self.ctrl_every
+        c = ctl.block
+        w_cmd = c[C_W : C_W + 4]
+        armed = ctl.armed
+        ctrl_every = ctl.ctrl_every
+        ctrl_dt = ctl.ctrl_dt_s
         wind = self._field is not None
         w0, w1, w2, w3 = (float(v) for v in x[X_ROTOR : X_ROTOR + 4])
-        touched = self._touched
+        c0 = c1 = c2 = c3 = 0.0
+        touched = bool(c[C_TOUCHED] > 0.5)  # ground contact since the last controller tick
         wow = self._on_ground
         v0 = [0.0, 0.0, 0.0]
-        for i in range(n):
-            if self._counter % ctrl_every == 0:
-                x[X_ROTOR : X_ROTOR + 4] = (w0, w1, w2, w3)
-                if i > 0:
-                    self._read_state()
-                self._on_ground = wow
-                self._touched = touched
-                self._control_tick()
-                touched = self._touched
-                c0, c1, c2, c3 = (float(v) for v in self._w_cmd)
-            elif i == 0:
-                c0, c1, c2, c3 = (float(v) for v in self._w_cmd)
-            if wind:
-                self._update_wind()
-            self._counter += 1
-            # motors: exact first-order lag over the step with w_cmd held, then the rotor forces (lbf)
-            w0 = c0 + (w0 - c0) * decay
-            w1 = c1 + (w1 - c1) * decay
-            w2 = c2 + (w2 - c2) * decay
-            w3 = c3 + (w3 - c3) * decay
-            s0 = w0 * w0
-            s1 = w1 * w1
-            s2 = w2 * w2
-            s3 = w3 * w3
-            r0(kf * s0)
-            r1(kf * s1)
-            r2(kf * s2)
-            r3(kf * s3)
-            set_yaw(km * (s0 + s1 - s2 - s3))
-            if i == n - 1:
-                v0 = [nd.get_double_value() for nd in vel_nodes]
-            if not fdm_run():
-                raise JSBSimError(f"JSBSim run() failed at t = {self.t_s:.3f} s")
-            wow = get_wow() > 0.5
-            touched = touched or wow
-            x[X_ROTOR] = w0
-            x[X_ROTOR + 1] = w1
-            x[X_ROTOR + 2] = w2
-            x[X_ROTOR + 3] = w3
-            self._batt_v = battery_update(x, p, dt)
+        k = int(counter[0])
+        try:
+            for i in range(n_steps):
+                if k % ctrl_every == 0:
+                    x[X_ROTOR : X_ROTOR + 4] = (w0, w1, w2, w3)
+                    if i > 0:
+                        self._read_state()
+                    controller_tick(x, c, armed, wow, touched, ctrl_dt)
+                    touched = False
+                    c0, c1, c2, c3 = (float(v) for v in w_cmd)
+                elif i == 0:
+                    c0, c1, c2, c3 = (float(v) for v in w_cmd)
+                if wind:
+                    self._update_wind(k)
+                k += 1
+                # motors: exact first-order lag over the step with w_cmd held, then the rotor forces (lbf)
+                w0 = c0 + (w0 - c0) * decay
+                w1 = c1 + (w1 - c1) * decay
+                w2 = c2 + (w2 - c2) * decay
+                w3 = c3 + (w3 - c3) * decay
+                s0 = w0 * w0
+                s1 = w1 * w1
+                s2 = w2 * w2
+                s3 = w3 * w3
+                r0(kf * s0)
+                r1(kf * s1)
+                r2(kf * s2)
+                r3(kf * s3)
+                set_yaw(km * (s0 + s1 - s2 - s3))
+                if i == n_steps - 1:
+                    v0 = [nd.get_double_value() for nd in vel_nodes]
+                if not fdm_run():
+                    raise JSBSimError(f"JSBSim run() failed at t = {k * dt:.3f} s")
+                wow = get_wow() > 0.5
+                touched = touched or wow
+                x[X_ROTOR] = w0
+                x[X_ROTOR + 1] = w1
+                x[X_ROTOR + 2] = w2
+                x[X_ROTOR + 3] = w3
+                self._batt_v = battery_update(x, p, dt)
+        finally:
+            counter[0] = k
         self._on_ground = wow
-        self._touched = touched
+        c[C_TOUCHED] = 1.0 if touched else 0.0
         self._read_state()
-        for k in range(3):
-            self._acc[k] = (vel_nodes[k].get_double_value() - v0[k]) * M_PER_FT / dt
+        for j in range(3):
+            self._acc[j] = (vel_nodes[j].get_double_value() - v0[j]) * M_PER_FT / dt
+
+    def vehicle_state(self, t_s: float, armed: bool) -> VehicleState:
+        """The ground truth at ``t_s`` (s), as the native plant reports it (arrays are copies)."""
+        return quad_vehicle_state(
+            t_s,
+            self.x,
+            self.p,
+            acc_ned_mps2=self._acc,
+            on_ground=self._on_ground,
+            armed=armed,
+            battery_v=self._batt_v,
+        )
+
+    def wind_ned_mps(self) -> FloatArray:
+        """JSBSim's total wind (m/s, NED) acting now: steady + turbulence + cosine gust."""
+        return np.array([n.get_double_value() * M_PER_FT for n in self._total_wind_nodes])

@@ -28,7 +28,7 @@ def test_every_compiled_function_lives_in_a_scanned_source():
                 seen.add(src)
     names = {str(p.relative_to(jitcache.SIM_DIR)) for p in seen}
     # the kernel the hand-kept list used to miss, and the rotation helpers
-    assert {"jsbsim/frames.py", "rotation.py"} <= names
+    assert {"jsbsim/frames.py", "rotation.py", "control/quad.py", "dynamics/native_quad.py"} <= names
 
 
 def test_scan_matches_a_plain_text_search():

@@ -41,7 +41,7 @@ def test_package_data_present():
 
 def test_jsbsim_loaded_mass_inertia_and_gravity():
     q = make_vehicle("quad", fdm="jsbsim")
-    fdm = q._fdm
+    fdm = q.plant.fdm
     assert fdm["inertia/mass-slugs"] * KG_PER_SLUG == pytest.approx(AF.mass_kg, rel=1e-6)
     # JSBSim converts KG*M2 with its own rounded factor: agrees to 1e-4
     assert fdm["inertia/ixx-slugs_ft2"] * KGM2_PER_SLUGFT2 == pytest.approx(AF.inertia_xx_kgm2, rel=2e-4)
@@ -53,8 +53,8 @@ def test_jsbsim_loaded_mass_inertia_and_gravity():
 
 def test_other_airframe_values_reach_jsbsim():
     q = make_vehicle("quad", fdm="jsbsim", params={"mass_kg": 2.2, "inertia_zz_kgm2": 0.06})
-    assert q._fdm["inertia/mass-slugs"] * KG_PER_SLUG == pytest.approx(2.2, rel=1e-6)
-    assert q._fdm["inertia/izz-slugs_ft2"] * KGM2_PER_SLUGFT2 == pytest.approx(0.06, rel=2e-4)
+    assert q.plant.fdm["inertia/mass-slugs"] * KG_PER_SLUG == pytest.approx(2.2, rel=1e-6)
+    assert q.plant.fdm["inertia/izz-slugs_ft2"] * KGM2_PER_SLUGFT2 == pytest.approx(0.06, rel=2e-4)
     q.set_armed(True)
     q.reset(np.array([0.0, 0.0, -5.0]))
     q.step(4.0)

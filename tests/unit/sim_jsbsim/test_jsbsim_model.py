@@ -1,4 +1,4 @@
-"""The JSBSim quad implements the VehicleModel protocol exactly like the native QuadModel."""
+"""The JSBSim quad implements the VehicleModel protocol exactly like the native one (same controller)."""
 
 import numpy as np
 import pytest

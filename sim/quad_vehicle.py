@@ -1,0 +1,203 @@
+"""A quadrotor = one controller + one plant (+ a wind the plant samples): :class:`QuadVehicle`.
+
+The three roles, each behind one boundary:
+
+- :class:`sim.control.quad.QuadController`: the flight controller (shaper, SO(3) law, mixer, land latch)
+  with its one kernel :func:`~sim.control.quad.controller_tick`; the same on every backend;
+- a :class:`QuadPlant`: a flight-dynamics backend, rotor commands in, state out (the native numba rigid
+  body :class:`sim.dynamics.native_quad.NativeQuadPlant`, JSBSim's
+  :class:`sim.jsbsim.backend.JSBSimQuadPlant`); a third backend is one new file implementing
+  :class:`QuadPlant` (and its line in ``sim.models.QUAD_FDMS``);
+- a :class:`sim.wind.WindConfig`, whose :class:`~sim.wind.WindField` the plant samples on its grid.
+
+:class:`QuadVehicle` owns sim time (the physics-step counter, which also sets the controller's phase),
+implements :class:`sim.vehicle.ResettableModel` and delegates the rest.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Protocol
+
+import numpy as np
+
+from sim.control.quad import QuadController
+from sim.dynamics.airframe import QuadAirframe
+from sim.vehicle import FloatArray, IntArray, MotionRef, VehicleState, physics_steps
+from sim.wind import WindConfig
+
+__all__ = ["QuadPlant", "QuadPlantFactory", "QuadVehicle"]
+
+
+class QuadPlant(Protocol):
+    """A quadrotor flight-dynamics backend: rotor commands in, rigid-body state out, and nothing else.
+
+    ``x`` is the state in the shared layout (``sim.dynamics.quadrotor.X_*``: home-NED position and
+    velocity, quaternion body FRD -> NED, body rates, rotor speeds, charge drawn), current at every
+    controller tick and after every :meth:`run`. :meth:`run` advances ``n_steps`` physics steps and at
+    every controller tick (``counter[0] % ctl.ctrl_every == 0``, before the step) calls
+    :func:`sim.control.quad.controller_tick` on ``x`` with ``ctl.block`` and the plant's ground contact
+    (last step; any since the last tick, kept in ``ctl.block[C_TOUCHED]`` between calls), then flies the
+    rotor commands ``ctl.w_cmd`` through its motors until the next tick. The plant holds the loop
+    because the native one must stay a single compiled call per ``run`` (docs/sim-physics.md).
+    """
+
+    fdm_name: str
+    physics_dt_s: float
+    x: FloatArray
+
+    @property
+    def on_ground(self) -> bool:
+        """Ground contact in the last physics step (or since placed)."""
+        ...
+
+    def reset_all(self, wind: WindConfig | None) -> None:
+        """As built with ``wind``: no charge drawn, the wind's random stream from its seed."""
+
+    def place(self, pos_ned_m: FloatArray, yaw_rad: float, rotor_radps: float) -> None:
+        """At rest at ``pos_ned_m`` (m, NED) facing ``yaw_rad`` (rad), rotors at ``rotor_radps``; charge kept."""
+
+    def run(self, n_steps: int, counter: IntArray, ctl: QuadController) -> None:
+        """Advance ``n_steps`` physics steps, counting them in ``counter[0]``, under ``ctl``'s kernel."""
+
+    def vehicle_state(self, t_s: float, armed: bool) -> VehicleState:
+        """The ground truth at ``t_s`` (s) (arrays are copies)."""
+        ...
+
+    def wind_ned_mps(self) -> FloatArray:
+        """The wind (m/s, NED) acting now."""
+        ...
+
+
+class QuadPlantFactory(Protocol):
+    """A plant class: ``factory(airframe, physics_hz, wind)`` builds a :class:`QuadPlant`."""
+
+    def __call__(self, airframe: QuadAirframe, physics_hz: float, wind: WindConfig | None) -> QuadPlant:
+        """Build the plant (loads whatever the backend needs)."""
+        ...
+
+
+class QuadVehicle:
+    """A quadrotor: :class:`QuadController` over a :class:`QuadPlant` (implements ``ResettableModel``).
+
+    ``plant``: the backend's plant class (``NativeQuadPlant``, ``JSBSimQuadPlant``, ...); ``physics_hz``
+    in [500, 100000] Hz; ``seed``: kept for the model's random elements (none yet besides the wind,
+    which has its own seed); ``wind``: ``None`` (calm) or a :class:`~sim.wind.WindConfig`.
+    """
+
+    kind = "quad"
+
+    def __init__(
+        self,
+        airframe: QuadAirframe,
+        plant: QuadPlantFactory,
+        *,
+        physics_hz: float = 1000.0,
+        seed: int | None = None,
+        wind: WindConfig | None = None,
+    ) -> None:
+        """Build controller and plant; the vehicle starts disarmed at rest at the origin, t = 0."""
+        if not (math.isfinite(physics_hz) and 500.0 <= physics_hz <= 100000.0):
+            raise ValueError(f"physics_hz = {physics_hz!r}: accepted range [500, 100000] Hz for the quad")
+        self.airframe = airframe
+        self.seed = seed
+        self.wind = wind
+        self.physics_dt_s = 1.0 / physics_hz
+        self._ctl = QuadController(airframe, physics_hz)
+        self.ctrl_every = self._ctl.ctrl_every
+        self._plant = plant(airframe, physics_hz, wind)
+        self.fdm_name = self._plant.fdm_name
+        self._counter: IntArray = np.zeros(1, dtype=np.int64)
+        self.reset(np.zeros(3), 0.0)
+
+    @property
+    def controller(self) -> QuadController:
+        """The flight controller (shaper, SO(3) law, mixer, land latch)."""
+        return self._ctl
+
+    @property
+    def plant(self) -> QuadPlant:
+        """The flight-dynamics backend."""
+        return self._plant
+
+    def reset(self, pos_ned_m: FloatArray, yaw_rad: float = 0.0) -> None:
+        """Place the vehicle at rest at ``pos_ned_m`` (m, NED; z <= 0) facing ``yaw_rad`` (rad).
+
+        The reference and target become "hold here"; sim time keeps running. If armed and placed in the
+        air, rotors start at hover speed; otherwise they start stopped. The battery is not recharged.
+        """
+        pos = np.asarray(pos_ned_m, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(pos)) or pos[2] > 0.0:
+            raise ValueError(f"reset(pos_ned_m={pos!r}): accepted: finite, z_ned <= 0 (ground at 0)")
+        airborne = pos[2] < 0.0
+        rotor = self.airframe.hover_rotor_speed_radps if self._ctl.armed and airborne else 0.0
+        self._plant.place(pos, float(yaw_rad), rotor)
+        self._ctl.hold(self._plant.x, float(yaw_rad), self._plant.on_ground)
+
+    def reset_all(
+        self,
+        pos_ned_m: FloatArray,
+        yaw_rad: float = 0.0,
+        *,
+        seed: int | None = None,
+        wind_seed: int | None = None,
+    ) -> None:
+        """Back to the start, bit for bit as a newly built vehicle, then placed as :meth:`reset` does.
+
+        Time counter to 0, disarmed, limits back to the airframe's values, battery full, the plant as
+        built and the wind's random stream restarted from its seed. ``seed``: the model's seed from now on
+        (None: keep it); ``wind_seed``: the turbulence seed from now on (None: keep the wind's own).
+        """
+        if seed is not None:
+            self.seed = seed
+        if wind_seed is not None and self.wind is not None:
+            self.wind = dataclasses.replace(self.wind, seed=wind_seed)
+        self._counter[0] = 0
+        self._ctl.reset_all()
+        self._plant.reset_all(self.wind)
+        self.reset(np.zeros(3), 0.0)  # as the constructor does, so both paths take the same steps
+        self.reset(pos_ned_m, yaw_rad)
+
+    @property
+    def t_s(self) -> float:
+        """Sim time (s): physics steps taken times the physics step."""
+        return int(self._counter[0]) * self.physics_dt_s
+
+    @property
+    def state(self) -> VehicleState:
+        """Ground-truth state at the current sim time (arrays are copies); with wind, ``extra`` has it."""
+        st = self._plant.vehicle_state(self.t_s, self._ctl.armed)
+        if self.wind is not None:
+            w = self._plant.wind_ned_mps()
+            st.extra["wind_north_mps"] = float(w[0])
+            st.extra["wind_east_mps"] = float(w[1])
+            st.extra["wind_down_mps"] = float(w[2])
+        return st
+
+    @property
+    def reference(self) -> MotionRef:
+        """The shaped reference the SO(3) controller currently tracks (pos, vel, acc, yaw)."""
+        return self._ctl.reference
+
+    def set_armed(self, armed: bool) -> None:
+        """Arm (controller active, rotors at least at idle) or disarm (rotor commands 0)."""
+        self._ctl.set_armed(self._plant.x, armed)
+
+    def command(self, ref: MotionRef) -> None:
+        """Set the motion target (NED; None = not given): :meth:`QuadController.command`."""
+        self._ctl.command(ref)
+
+    def step(self, dt_s: float) -> None:
+        """Advance physics and controller by ``dt_s`` (s), a whole number of physics steps."""
+        n = physics_steps(dt_s, self.physics_dt_s)
+        if n:
+            self._plant.run(n, self._counter, self._ctl)
+
+    def set_param(self, name: str, value: float) -> None:
+        """Set a named limit (units in the name); unknown names raise KeyError naming the accepted ones."""
+        self._ctl.set_param(name, value)
+
+    def get_params(self) -> dict[str, float]:
+        """The settable limits with their current values (units in the names)."""
+        return self._ctl.get_params()
