@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -326,8 +327,8 @@ def dryden_filters(
     c = c * (sigma_mps / math.sqrt(var)) if var > 0.0 else c * 0.0
     phi, q = _van_loan(a, b, dt_s)
     jitter = 1e-300
-    lq = np.linalg.cholesky(q + jitter * np.eye(q.shape[0]))
-    lp = np.linalg.cholesky(p + jitter * np.eye(p.shape[0]))
+    lq = cast(FloatArray, np.linalg.cholesky(q + jitter * np.eye(q.shape[0])))
+    lp = cast(FloatArray, np.linalg.cholesky(p + jitter * np.eye(p.shape[0])))
     return phi, lq, c, lp
 
 

@@ -38,6 +38,7 @@ import math
 import numpy as np
 
 from sim.dynamics.jitcache import kernel
+from sim.vehicle import FloatArray
 
 # ---- shaper state vector layout (float64[N_S]) ----
 S_POS = 0  # reference pos_ned_m (3)
@@ -155,7 +156,7 @@ def brake_slope(err_m: float, k_per_s: float, accel_mps2: float, jerk_mps3: floa
 
 
 @kernel
-def shaper_reset(s: np.ndarray, pos_ned_m: np.ndarray, yaw_rad: float, keep_target: bool) -> None:
+def shaper_reset(s: FloatArray, pos_ned_m: FloatArray, yaw_rad: float, keep_target: bool) -> None:
     """Put the reference at rest at ``pos_ned_m`` (m) / ``yaw_rad`` (rad).
 
     Without ``keep_target`` the target also becomes "hold here".
@@ -185,7 +186,7 @@ def shaper_reset(s: np.ndarray, pos_ned_m: np.ndarray, yaw_rad: float, keep_targ
 
 
 @kernel
-def shaper_step(s: np.ndarray, lim: np.ndarray, dt_s: float) -> None:
+def shaper_step(s: FloatArray, lim: FloatArray, dt_s: float) -> None:
     """Advance the shaped reference in ``s`` (layout ``S_*/T_*/F_*``) by one tick ``dt_s`` (s).
 
     ``lim`` holds the limits (layout ``L_*``; m/s, m/s^2, rad/s, 1/s).
@@ -385,7 +386,7 @@ def limits_vector(
     max_jerk_xy_mps3: float,
     max_jerk_z_mps3: float,
     max_yaw_accel_radps2: float,
-) -> np.ndarray:
+) -> FloatArray:
     """Pack the shaper limits (m/s, m/s^2, rad/s, 1/s) into the float64 vector ``shaper_step`` reads."""
     lim = np.zeros(N_L)
     lim[L_VXY] = max_speed_xy_mps

@@ -18,11 +18,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from sim.control.position import STOP_ACCEL_FRACTION, sqrt_profile, wrap_pi
 from sim.dynamics.jitcache import kernel
 from sim.dynamics.rover import R_E, R_N, R_YAW, RP_AMAX, RP_ARRIVE, RP_K_HEADING, RP_K_POS, RP_RMAX, RP_VMAX
+from sim.vehicle import FloatArray
 
 RT_POS = 0  # (2)
 RT_VEL = 2  # (2)
@@ -36,7 +35,7 @@ N_RT = 10
 
 
 @kernel
-def rover_control(x: np.ndarray, tgt: np.ndarray, rp: np.ndarray, dt_s: float, cmd: np.ndarray) -> None:
+def rover_control(x: FloatArray, tgt: FloatArray, rp: FloatArray, dt_s: float, cmd: FloatArray) -> None:
     """Speed (m/s) and yaw-rate (rad/s) commands into ``cmd[0:2]`` for the target ``tgt``.
 
     ``dt_s`` (s) is the controller period (moving targets advance by it).

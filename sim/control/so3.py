@@ -38,6 +38,7 @@ from sim.dynamics.quadrotor import (
     P_W_MIN,
 )
 from sim.rotation import rot_from_quat
+from sim.vehicle import FloatArray
 
 # ---- gain vector layout (float64[N_G]) ----
 G_KP_XY = 0  # N/m
@@ -63,7 +64,7 @@ def gains_vector(
     kw_xy_nms_per_rad: float,
     kw_z_nms_per_rad: float,
     max_tilt_deg: float,
-) -> np.ndarray:
+) -> FloatArray:
     """Pack the SO(3) controller gains (units in the names) into the float64 vector the kernel reads."""
     g = np.zeros(N_G)
     g[G_KP_XY] = kp_xy_n_per_m
@@ -79,7 +80,7 @@ def gains_vector(
 
 
 @kernel
-def so3_control(x: np.ndarray, s: np.ndarray, g: np.ndarray, p: np.ndarray, fm: np.ndarray) -> None:
+def so3_control(x: FloatArray, s: FloatArray, g: FloatArray, p: FloatArray, fm: FloatArray) -> None:
     """Collective thrust (N) and body FRD moments (N m) into ``fm[0:4]`` tracking the reference in ``s``.
 
     ``x``: quadrotor state (``sim.dynamics.quadrotor`` layout); ``s``: shaper state (reference
@@ -174,7 +175,7 @@ def so3_control(x: np.ndarray, s: np.ndarray, g: np.ndarray, p: np.ndarray, fm: 
 
 
 @kernel
-def mix(fm: np.ndarray, p: np.ndarray, w_cmd: np.ndarray) -> None:
+def mix(fm: FloatArray, p: FloatArray, w_cmd: FloatArray) -> None:
     """Rotor speed commands (rad/s) into ``w_cmd[0:4]`` for thrust/moments ``fm`` (N, N m), saturated.
 
     Solves ``[w_i^2] = A^-1 fm``. Yaw has the lowest priority: the yaw moment is scaled down by the

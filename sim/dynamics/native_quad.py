@@ -260,8 +260,8 @@ class NativeQuadPlant:
         self._work[:] = 0.0
         self._out[:] = 0.0
         self.p[P_WIND : P_WIND + 3] = 0.0
-        has_wind = wind is not None and not wind.is_calm
-        self._field = WindField(wind, self.physics_hz / self._wind_every) if has_wind else None
+        calm = wind is None or wind.is_calm
+        self._field = None if wind is None or calm else WindField(wind, self.physics_hz / self._wind_every)
 
     def place(self, pos_ned_m: FloatArray, yaw_rad: float, rotor_radps: float) -> None:
         """At rest at ``pos_ned_m`` (m, NED) facing ``yaw_rad`` (rad), rotors at ``rotor_radps``; charge kept."""

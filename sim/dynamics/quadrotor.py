@@ -142,7 +142,8 @@ def battery_update(x: FloatArray, p: FloatArray, dt_s: float) -> float:
     else:
         current = power / v_oc if v_oc > 0.0 else 0.0
     x[X_CHARGE] += current * dt_s
-    return v_oc - r * current
+    v_term: float = v_oc - r * current
+    return v_term
 
 
 def quad_vehicle_state(

@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from sim.dynamics.jitcache import kernel
+from sim.vehicle import FloatArray
 
 R_N = 0
 R_E = 1
@@ -40,7 +41,7 @@ RP_ARRIVE = 6  # arrive_radius_m
 N_RP = 7
 
 
-def rover_initial_state(north_m: float, east_m: float, yaw_rad: float) -> np.ndarray:
+def rover_initial_state(north_m: float, east_m: float, yaw_rad: float) -> FloatArray:
     """A rover state at rest at (north_m, east_m) (m) with heading ``yaw_rad`` (rad)."""
     x = np.zeros(N_R)
     x[R_N] = north_m
@@ -50,7 +51,7 @@ def rover_initial_state(north_m: float, east_m: float, yaw_rad: float) -> np.nda
 
 
 @kernel
-def rover_step(x: np.ndarray, v_cmd_mps: float, r_cmd_radps: float, rp: np.ndarray, dt_s: float) -> None:
+def rover_step(x: FloatArray, v_cmd_mps: float, r_cmd_radps: float, rp: FloatArray, dt_s: float) -> None:
     """Advance the unicycle state ``x`` in place by ``dt_s`` (s) under speed / yaw-rate commands."""
     vmax = rp[RP_VMAX]
     rmax = rp[RP_RMAX]

@@ -214,8 +214,8 @@ class JSBSimQuadPlant:
         self._wow_node = node("gear/wow")
         self._wind_nodes = [node(f"atmosphere/wind-{a}-fps") for a in ("north", "east", "down")]
         self._total_wind_nodes = [node(f"atmosphere/total-wind-{a}-fps") for a in ("north", "east", "down")]
-        has_wind = wind is not None and not wind.is_calm
-        self._field = WindField(wind, self.physics_hz / self._wind_every) if has_wind else None
+        calm = wind is None or wind.is_calm
+        self._field = None if wind is None or calm else WindField(wind, self.physics_hz / self._wind_every)
         self._gust_started = False
         if wind is not None and wind.jsbsim_turbulence != "none":
             # JSBSim's own Milspec (Dryden) turbulence: scales with airspeed, near zero at hover

@@ -12,10 +12,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sim.models import make_vehicle
 from sim.rotation import rot_from_quat, yaw_of_quat_wxyz
-from sim.vehicle import MotionRef
+from sim.vehicle import FloatArray, MotionRef
 from sim.wind import WindConfig
 
 SAMPLE_S = 0.02
@@ -49,15 +50,15 @@ MANOEUVRES = (
 class Trace:
     """A recorded run: times (s), positions (m, NED), yaw (rad), thrust (N), on_ground flags."""
 
-    t_s: np.ndarray
-    pos_ned_m: np.ndarray
-    yaw_rad: np.ndarray
-    tilt_rad: np.ndarray
-    thrust_n: np.ndarray
-    on_ground: np.ndarray
+    t_s: FloatArray
+    pos_ned_m: FloatArray
+    yaw_rad: FloatArray
+    tilt_rad: FloatArray
+    thrust_n: FloatArray
+    on_ground: NDArray[np.bool_]
 
 
-def _yaw_tilt(q: np.ndarray) -> tuple[float, float]:
+def _yaw_tilt(q: FloatArray) -> tuple[float, float]:
     r22 = rot_from_quat(q[0], q[1], q[2], q[3])[8]
     return yaw_of_quat_wxyz(q), math.acos(max(-1.0, min(1.0, r22)))
 
@@ -85,7 +86,7 @@ def fly(
     return Trace(np.array(t), np.array(pos), np.array(yaw), np.array(tilt), np.array(thrust), np.array(gnd))
 
 
-def step_metrics(t_s: np.ndarray, y: np.ndarray, y0: float, y1: float) -> dict[str, float]:
+def step_metrics(t_s: FloatArray, y: FloatArray, y0: float, y1: float) -> dict[str, float]:
     """Final value, overshoot (% of the step), 10-90 % rise time (s), 2 % settling time (s) of ``y``."""
     t_rel = t_s - t_s[0] + (t_s[1] - t_s[0])
     step = y1 - y0

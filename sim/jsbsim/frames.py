@@ -21,6 +21,7 @@ import numpy as np
 
 from sim.dynamics.jitcache import kernel
 from sim.rotation import quat_from_rot, rot_from_euler
+from sim.vehicle import FloatArray
 
 M_PER_FT = 0.3048  # exact
 N_PER_LBF = 4.4482216152605  # exact (avoirdupois pound-force)
@@ -53,7 +54,7 @@ RAW_PROPERTIES = (
 )
 
 
-def ned_to_geodetic(pos_ned_m: np.ndarray) -> tuple[float, float, float]:
+def ned_to_geodetic(pos_ned_m: FloatArray) -> tuple[float, float, float]:
     """Home-NED position (m) -> (latitude rad, longitude rad, altitude above the sphere m)."""
     n, e, d = float(pos_ned_m[0]), float(pos_ned_m[1]), float(pos_ned_m[2])
     x = PLANET_RADIUS_M - d
@@ -61,7 +62,7 @@ def ned_to_geodetic(pos_ned_m: np.ndarray) -> tuple[float, float, float]:
     return math.asin(n / r), math.atan2(e, x), r - PLANET_RADIUS_M
 
 
-def geodetic_to_ned(lat_rad: float, lon_rad: float, h_m: float) -> np.ndarray:
+def geodetic_to_ned(lat_rad: float, lon_rad: float, h_m: float) -> FloatArray:
     """(latitude rad, longitude rad, altitude m) on the sphere -> home-NED position (m)."""
     r = PLANET_RADIUS_M + h_m
     cl = math.cos(lat_rad)
@@ -71,7 +72,7 @@ def geodetic_to_ned(lat_rad: float, lon_rad: float, h_m: float) -> np.ndarray:
 
 
 @kernel
-def jsbsim_to_native(raw: np.ndarray, x: np.ndarray) -> None:
+def jsbsim_to_native(raw: FloatArray, x: FloatArray) -> None:
     """Fill ``x[0:13]`` (native layout: pos_ned_m, vel_ned_mps, quat_wxyz, omega_frd_radps) from ``raw``.
 
     ``raw``: JSBSim read-out (layout ``RAW_*``: geodetic position, local-level NED velocity in ft/s,
