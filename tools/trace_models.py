@@ -11,16 +11,23 @@ yaw rate, acceleration, brake, landing, take-off, a limit change, disarm and a r
     python tools/trace_models.py record /tmp/after.npz
     python tools/trace_models.py compare /tmp/before.npz /tmp/after.npz   # np.array_equal on every array
     python tools/trace_models.py digest /tmp/after.npz                    # one SHA-256 per model
+    python tools/trace_models.py golden                                   # rewrite the test's digests
 
-``compare`` exits non-zero and names the first differing model, field and tick.
+``compare`` exits non-zero and names the first differing model, field and tick. ``golden`` writes
+:data:`GOLDEN` (the digests ``tests/unit/sim/test_golden_traces.py`` checks) with the fingerprint of the
+platform they were recorded on: the compiled kernels' bits depend on numba/LLVM, the CPU and libm, so the
+test compares only on a matching platform. Rewrite it only for an intended change of behaviour.
 """
 
 from __future__ import annotations
 
 import argparse
 import hashlib
+import json
+import platform
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,6 +37,7 @@ from sim.vehicle import MotionRef
 from sim.wind import parse_wind
 
 CHUNK_S = 0.01
+GOLDEN = Path(__file__).resolve().parents[1] / "tests" / "unit" / "sim" / "golden_traces.json"
 WIND_SPEC = "steady=2,1,0;gust=2@4s/3s;turb=moderate;seed=7"
 
 # the models traced: name -> keyword arguments of make_vehicle
@@ -137,6 +145,25 @@ def digests(arrays: dict[str, np.ndarray]) -> dict[str, str]:
     return {m: h.hexdigest() for m, h in by_model.items()}
 
 
+def fingerprint() -> dict[str, str]:
+    """What the bits of a trace depend on besides the code: library versions, CPU, libm, Python."""
+    import jsbsim
+    import llvmlite
+    import llvmlite.binding
+    import numba
+
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "llvmlite": llvmlite.__version__,
+        "jsbsim": jsbsim.__version__,
+        "machine": platform.machine(),
+        "cpu": llvmlite.binding.get_host_cpu_name(),
+        "libc": " ".join(platform.libc_ver()),
+    }
+
+
 def compare(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> list[str]:
     """Differences between two trace sets (empty list: bit-identical)."""
     problems = []
@@ -164,10 +191,16 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("b")
     d = sub.add_parser("digest")
     d.add_argument("path")
+    sub.add_parser("golden")
     args = ap.parse_args(argv)
+    if args.cmd == "golden":
+        doc = {"fingerprint": fingerprint(), "digests": digests(record_all())}
+        GOLDEN.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
+        print(f"wrote {GOLDEN}")
+        return 0
     if args.cmd == "record":
         arrays = record_all(args.models)
-        np.savez(args.out, **arrays)  # type: ignore[arg-type]
+        np.savez(args.out, **arrays)
         for m, h in digests(arrays).items():
             print(f"{m:22s} {h}")
         return 0
