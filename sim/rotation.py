@@ -5,10 +5,10 @@ and rotate body FRD vectors into the local NED frame; rotation matrices are row-
 ``(r00, r01, r02, r10, ..., r22)`` of that same body -> NED rotation; Euler angles are ZYX (yaw about
 down, then pitch, then roll), radians; yaw is the heading from north toward east.
 
-The functions on scalars are numba kernels, so the physics kernels call them (and LLVM inlines them)
-with the very same arithmetic as Python callers get; the ``*_wxyz`` functions are array conveniences
-for plain Python. Every formula keeps its operation order: the models' results are bit-for-bit those
-of the copies this module replaced.
+The functions on scalars are numba kernels, so the physics kernels call them (and LLVM inlines them);
+the ``*_wxyz`` functions are array conveniences for plain Python that run the same functions' Python
+source (``python_impl``: numba's dispatch would cost more than the arithmetic). Every formula keeps its
+operation order: the models' results are bit-for-bit those of the copies this module replaced.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.dynamics.jitcache import kernel
+from sim.dynamics.jitcache import kernel, python_impl
 
 __all__ = [
     "euler_from_quat",
@@ -29,6 +29,7 @@ __all__ = [
     "quat_wxyz_from_yaw",
     "rot_from_euler",
     "rot_from_quat",
+    "rot_of_quat_wxyz",
     "yaw_from_quat",
     "yaw_of_quat_wxyz",
 ]
@@ -141,17 +142,30 @@ def quat_from_euler(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Quat:
     return quat_from_rot(m00, m01, m02, m10, m11, m12, m20, m21, m22)
 
 
+_yaw_py = python_impl(yaw_from_quat)
+_euler_py = python_impl(euler_from_quat)
+_rot_py = python_impl(rot_from_quat)
+_quat_yaw_py = python_impl(quat_from_yaw)
+
+
 def yaw_of_quat_wxyz(q_wxyz: NDArray[np.float64]) -> float:
     """:func:`yaw_from_quat` of a ``(4,)`` array ``[w, x, y, z]``."""
-    return float(yaw_from_quat(float(q_wxyz[0]), float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3])))
+    w, x, y, z = q_wxyz.tolist()
+    return _yaw_py(w, x, y, z)
 
 
 def euler_of_quat_wxyz(q_wxyz: NDArray[np.float64]) -> tuple[float, float, float]:
     """:func:`euler_from_quat` of a ``(4,)`` array ``[w, x, y, z]``: ``(roll, pitch, yaw)`` (rad)."""
-    r, p, y = euler_from_quat(float(q_wxyz[0]), float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3]))
-    return float(r), float(p), float(y)
+    w, x, y, z = q_wxyz.tolist()
+    return _euler_py(w, x, y, z)
+
+
+def rot_of_quat_wxyz(q_wxyz: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`rot_from_quat` of a ``(4,)`` array ``[w, x, y, z]`` as a new ``(3, 3)`` array (body FRD -> NED)."""
+    w, x, y, z = q_wxyz.tolist()
+    return np.array(_rot_py(w, x, y, z), dtype=np.float64).reshape(3, 3)
 
 
 def quat_wxyz_from_yaw(yaw_rad: float) -> NDArray[np.float64]:
     """:func:`quat_from_yaw` as a new ``(4,)`` float64 array ``[w, x, y, z]``."""
-    return np.array(quat_from_yaw(float(yaw_rad)), dtype=np.float64)
+    return np.array(_quat_yaw_py(float(yaw_rad)), dtype=np.float64)

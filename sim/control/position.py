@@ -186,17 +186,18 @@ def shaper_reset(s: FloatArray, pos_ned_m: FloatArray, yaw_rad: float, keep_targ
 
 
 @kernel
-def shaper_step(s: FloatArray, lim: FloatArray, dt_s: float) -> None:
+def shaper_step(s: FloatArray, lim: FloatArray, dt_s: float, l0: int = 0) -> None:
     """Advance the shaped reference in ``s`` (layout ``S_*/T_*/F_*``) by one tick ``dt_s`` (s).
 
-    ``lim`` holds the limits (layout ``L_*``; m/s, m/s^2, rad/s, 1/s).
+    ``lim`` holds the limits (layout ``L_*``; m/s, m/s^2, rad/s, 1/s) from index ``l0`` on: 0 for a
+    vector of its own; the quadrotor controller passes its one block as both ``s`` and ``lim``.
     """
     has_pos = s[F_POS] > 0.5
     has_vel = s[F_VEL] > 0.5
     has_acc = s[F_ACC] > 0.5
     # effective jerk limits: an acceleration ramp never takes longer than 1 / JERK_MIN_PER_S
-    jxy = max(lim[L_JXY], JERK_MIN_PER_S * lim[L_AXY])
-    jz = max(lim[L_JZ], JERK_MIN_PER_S * lim[L_AZ])
+    jxy = max(lim[l0 + L_JXY], JERK_MIN_PER_S * lim[l0 + L_AXY])
+    jz = max(lim[l0 + L_JZ], JERK_MIN_PER_S * lim[l0 + L_AZ])
 
     # 1. moving targets
     # acceleration feed-forward while the (integrated) velocity target is inside the limits
@@ -209,16 +210,16 @@ def shaper_step(s: FloatArray, lim: FloatArray, dt_s: float) -> None:
         tn = s[T_VEL]
         te = s[T_VEL + 1]
         txy = math.sqrt(tn * tn + te * te)
-        if txy > lim[L_VXY]:
-            s[T_VEL] *= lim[L_VXY] / txy
-            s[T_VEL + 1] *= lim[L_VXY] / txy
+        if txy > lim[l0 + L_VXY]:
+            s[T_VEL] *= lim[l0 + L_VXY] / txy
+            s[T_VEL + 1] *= lim[l0 + L_VXY] / txy
         else:
             ffa_n = s[T_ACC]
             ffa_e = s[T_ACC + 1]
-        if s[T_VEL + 2] < -lim[L_VUP]:
-            s[T_VEL + 2] = -lim[L_VUP]
-        elif s[T_VEL + 2] > lim[L_VDN]:
-            s[T_VEL + 2] = lim[L_VDN]
+        if s[T_VEL + 2] < -lim[l0 + L_VUP]:
+            s[T_VEL + 2] = -lim[l0 + L_VUP]
+        elif s[T_VEL + 2] > lim[l0 + L_VDN]:
+            s[T_VEL + 2] = lim[l0 + L_VDN]
         else:
             ffa_d = s[T_ACC + 2]
     if has_vel and has_pos:
@@ -248,7 +249,7 @@ def shaper_step(s: FloatArray, lim: FloatArray, dt_s: float) -> None:
             ed += GROUND_TARGET_SINK_M  # reach a target on the ground in finite time (then clamped)
         dist = math.sqrt(en * en + ee * ee)
         if dist > 0.0:
-            a_s = STOP_ACCEL_FRACTION * lim[L_AXY]
+            a_s = STOP_ACCEL_FRACTION * lim[l0 + L_AXY]
             un = en / dist
             ue = ee / dist
             # closing speed relative to a moving target (the velocity feed-forward)
@@ -257,37 +258,37 @@ def shaper_step(s: FloatArray, lim: FloatArray, dt_s: float) -> None:
                 dist,
                 closing,
                 s[S_ACC] * un + s[S_ACC + 1] * ue,
-                lim[L_KXY],
+                lim[l0 + L_KXY],
                 a_s,
                 jxy,
                 dt_s,
             )
             vd_n += sp * un
             vd_e += sp * ue
-            if sp < lim[L_VXY]:
-                slope = brake_slope(dist, lim[L_KXY], a_s, jxy, dt_s)
+            if sp < lim[l0 + L_VXY]:
+                slope = brake_slope(dist, lim[l0 + L_KXY], a_s, jxy, dt_s)
                 aff_n += -slope * closing * un
                 aff_e += -slope * closing * ue
-        a_sz = STOP_ACCEL_FRACTION * lim[L_AZ]
+        a_sz = STOP_ACCEL_FRACTION * lim[l0 + L_AZ]
         vff_d = vd_d
         sgn = 1.0 if ed > 0.0 else -1.0
         spz = lookahead_profile(
-            abs(ed), sgn * (s[S_VEL + 2] - vff_d), sgn * s[S_ACC + 2], lim[L_KZ], a_sz, jz, dt_s
+            abs(ed), sgn * (s[S_VEL + 2] - vff_d), sgn * s[S_ACC + 2], lim[l0 + L_KZ], a_sz, jz, dt_s
         )
         vd_d += sgn * spz
-        if spz < (lim[L_VDN] if ed > 0.0 else lim[L_VUP]):
-            aff_d += -brake_slope(abs(ed), lim[L_KZ], a_sz, jz, dt_s) * (s[S_VEL + 2] - vff_d)
+        if spz < (lim[l0 + L_VDN] if ed > 0.0 else lim[l0 + L_VUP]):
+            aff_d += -brake_slope(abs(ed), lim[l0 + L_KZ], a_sz, jz, dt_s) * (s[S_VEL + 2] - vff_d)
 
     # 3. speed limits
-    vxy_max = lim[L_VXY]
+    vxy_max = lim[l0 + L_VXY]
     sxy = math.sqrt(vd_n * vd_n + vd_e * vd_e)
     if sxy > vxy_max:
         vd_n *= vxy_max / sxy
         vd_e *= vxy_max / sxy
-    vd_d = max(-lim[L_VUP], min(lim[L_VDN], vd_d))
+    vd_d = max(-lim[l0 + L_VUP], min(lim[l0 + L_VDN], vd_d))
 
     # 4. desired acceleration (braking profile on the velocity error), then the jerk limit
-    kv = lim[L_KVEL]
+    kv = lim[l0 + L_KVEL]
     dvn = vd_n - s[S_VEL]
     dve = vd_e - s[S_VEL + 1]
     dvd = vd_d - s[S_VEL + 2]
@@ -299,12 +300,12 @@ def shaper_step(s: FloatArray, lim: FloatArray, dt_s: float) -> None:
         adn += am * dvn / dxy
         ade += am * dve / dxy
     axy = math.sqrt(adn * adn + ade * ade)
-    if axy > lim[L_AXY]:
-        adn *= lim[L_AXY] / axy
-        ade *= lim[L_AXY] / axy
+    if axy > lim[l0 + L_AXY]:
+        adn *= lim[l0 + L_AXY] / axy
+        ade *= lim[l0 + L_AXY] / axy
     amz = sqrt_profile(abs(dvd), kv, STOP_ACCEL_FRACTION * jz, dt_s)
     add = aff_d + (amz if dvd > 0.0 else -amz)
-    add = max(-lim[L_AZ], min(lim[L_AZ], add))
+    add = max(-lim[l0 + L_AZ], min(lim[l0 + L_AZ], add))
     a0n = s[S_ACC]
     a0e = s[S_ACC + 1]
     a0d = s[S_ACC + 2]
@@ -345,8 +346,8 @@ def shaper_step(s: FloatArray, lim: FloatArray, dt_s: float) -> None:
         s[S_JERK + 2] = 0.0
 
     # yaw: braking profile toward the yaw target, rate and yaw-acceleration limited
-    ymax = lim[L_YAW_RATE]
-    yacc = lim[L_YAW_ACC]
+    ymax = lim[l0 + L_YAW_RATE]
+    yacc = lim[l0 + L_YAW_ACC]
     rate_des = 0.0
     if s[F_YAW] > 0.5:
         if s[F_YAW_RATE] > 0.5:
@@ -363,7 +364,7 @@ def shaper_step(s: FloatArray, lim: FloatArray, dt_s: float) -> None:
     r0 = s[S_YAW_RATE]
     y0 = s[S_YAW_ACC]
     der = rate_des - r0
-    ya = min(sqrt_profile(abs(der), lim[L_KVEL], STOP_ACCEL_FRACTION * YAW_JERK_RADPS3, dt_s), yacc)
+    ya = min(sqrt_profile(abs(der), lim[l0 + L_KVEL], STOP_ACCEL_FRACTION * YAW_JERK_RADPS3, dt_s), yacc)
     ya_des = ya if der > 0.0 else -ya
     y1 = y0 + max(-YAW_JERK_RADPS3 * dt_s, min(YAW_JERK_RADPS3 * dt_s, ya_des - y0))
     r1 = r0 + 0.5 * (y0 + y1) * dt_s

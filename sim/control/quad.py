@@ -88,7 +88,7 @@ _LIMIT_INDEX = {
 }
 
 # ---- controller block layout (float64[N_C]) ----
-C_S = 0  # shaper state and target (N_S, layout S_*/T_*/F_*)
+C_S = 0  # shaper state and target (N_S, layout S_*/T_*/F_*): first, so S_* index the block directly
 C_G = C_S + N_S  # SO(3) gains (N_G, layout G_*)
 C_LIM = C_G + N_G  # limits (N_L, layout L_*)
 C_P = C_LIM + N_L  # the airframe as the controller knows it (N_P, layout P_*)
@@ -108,49 +108,48 @@ def controller_tick(
     ``on_ground``: the plant's ground contact in its last physics step; ``touched``: any ground contact
     since the previous tick (the caller then clears its own flag). Writes the rotor commands
     ``c[C_W:C_W+4]`` (rad/s), the shaper state and the latch ``c[C_LANDED]``.
+
+    The block is passed whole, with offsets, to the shaper, the SO(3) law and the mixer: a view
+    (``c[C_G:...]``) made per tick costs numba a reference-count round trip, ~15 ns each, and six of
+    them made the native loop 7 % slower. The shaper state opens the block (``C_S = 0``), so the
+    ``S_*/T_*/F_*`` indices address it directly.
     """
-    s = c[C_S : C_S + N_S]
-    g = c[C_G : C_G + N_G]
-    lim = c[C_LIM : C_LIM + N_L]
-    p = c[C_P : C_P + N_P]
-    fm = c[C_FM : C_FM + 4]
-    w_cmd = c[C_W : C_W + 4]
     if armed:
-        shaper_step(s, lim, dt_s)
-        ground_target = s[F_POS] > 0.5 and s[T_POS + 2] >= 0.0
-        if touched and (ground_target or s[S_POS + 2] >= 0.0):
+        shaper_step(c, c, dt_s, C_LIM)
+        ground_target = c[F_POS] > 0.5 and c[T_POS + 2] >= 0.0
+        if touched and (ground_target or c[S_POS + 2] >= 0.0):
             c[C_LANDED] = 1.0
-        if c[C_LANDED] > 0.5 and not (ground_target or s[S_POS + 2] >= 0.0):
+        if c[C_LANDED] > 0.5 and not (ground_target or c[S_POS + 2] >= 0.0):
             c[C_LANDED] = 0.0  # a target above the ground: take off again
         if c[C_LANDED] > 0.5:
             # land complete: the reference rests where the vehicle sits (ground friction holds position
             # and heading) and the rotors spool down to idle
             for i in range(3):
-                s[S_POS + i] = x[i]
-                s[S_VEL + i] = 0.0
-                s[S_ACC + i] = 0.0
-                s[S_JERK + i] = 0.0
-            s[S_POS + 2] = 0.0
-            s[S_YAW] = yaw_from_quat(x[6], x[7], x[8], x[9])
-            s[S_YAW_RATE] = 0.0
-            s[S_YAW_ACC] = 0.0
+                c[S_POS + i] = x[i]
+                c[S_VEL + i] = 0.0
+                c[S_ACC + i] = 0.0
+                c[S_JERK + i] = 0.0
+            c[S_POS + 2] = 0.0
+            c[S_YAW] = yaw_from_quat(x[6], x[7], x[8], x[9])
+            c[S_YAW_RATE] = 0.0
+            c[S_YAW_ACC] = 0.0
             for i in range(4):
-                w_cmd[i] = p[P_W_MIN]
-        elif s[S_POS + 2] >= 0.0:
+                c[C_W + i] = c[C_P + P_W_MIN]
+        elif c[S_POS + 2] >= 0.0:
             # landing: the reference sits on the ground; aim LAND_PUSH_M below it so the vehicle touches
             # down (at about kp/kv * LAND_PUSH_M m/s) instead of hovering just above
-            s[S_POS + 2] = LAND_PUSH_M
-            so3_control(x, s, g, p, fm)
-            s[S_POS + 2] = 0.0
-            mix(fm, p, w_cmd)
+            c[S_POS + 2] = LAND_PUSH_M
+            so3_control(x, c, c, c, c, C_G, C_P, C_FM)
+            c[S_POS + 2] = 0.0
+            mix(c, c, c, C_FM, C_P, C_W)
         else:
-            so3_control(x, s, g, p, fm)
-            mix(fm, p, w_cmd)
+            so3_control(x, c, c, c, c, C_G, C_P, C_FM)
+            mix(c, c, c, C_FM, C_P, C_W)
     else:
-        shaper_reset(s, x[0:3], yaw_from_quat(x[6], x[7], x[8], x[9]), True)
+        shaper_reset(c, x[0:3], yaw_from_quat(x[6], x[7], x[8], x[9]), True)
         c[C_LANDED] = 1.0 if on_ground else 0.0
         for i in range(4):
-            w_cmd[i] = 0.0
+            c[C_W + i] = 0.0
 
 
 def _gains(af: QuadAirframe) -> FloatArray:

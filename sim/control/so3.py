@@ -80,27 +80,38 @@ def gains_vector(
 
 
 @kernel
-def so3_control(x: FloatArray, s: FloatArray, g: FloatArray, p: FloatArray, fm: FloatArray) -> None:
+def so3_control(
+    x: FloatArray,
+    s: FloatArray,
+    g: FloatArray,
+    p: FloatArray,
+    fm: FloatArray,
+    g0: int = 0,
+    p0: int = 0,
+    f0: int = 0,
+) -> None:
     """Collective thrust (N) and body FRD moments (N m) into ``fm[0:4]`` tracking the reference in ``s``.
 
     ``x``: quadrotor state (``sim.dynamics.quadrotor`` layout); ``s``: shaper state (reference
     pos_ned_m, vel_ned_mps, acc_ned_mps2, yaw_rad, yaw_rate_radps); ``g``: gains; ``p``: airframe.
+    ``g``, ``p`` and ``fm`` start at the offsets ``g0``, ``p0``, ``f0`` (0 for vectors of their own; the
+    quadrotor controller passes its one block, so that no array views are made per tick).
     """
-    m = p[P_MASS]
-    ax = -g[G_KP_XY] * (x[0] - s[S_POS]) - g[G_KV_XY] * (x[3] - s[S_VEL]) + m * s[S_ACC]
-    ay = -g[G_KP_XY] * (x[1] - s[S_POS + 1]) - g[G_KV_XY] * (x[4] - s[S_VEL + 1]) + m * s[S_ACC + 1]
-    az = -g[G_KP_Z] * (x[2] - s[S_POS + 2]) - g[G_KV_Z] * (x[5] - s[S_VEL + 2]) + m * s[S_ACC + 2]
+    m = p[p0 + P_MASS]
+    ax = -g[g0 + G_KP_XY] * (x[0] - s[S_POS]) - g[g0 + G_KV_XY] * (x[3] - s[S_VEL]) + m * s[S_ACC]
+    ay = -g[g0 + G_KP_XY] * (x[1] - s[S_POS + 1]) - g[g0 + G_KV_XY] * (x[4] - s[S_VEL + 1]) + m * s[S_ACC + 1]
+    az = -g[g0 + G_KP_Z] * (x[2] - s[S_POS + 2]) - g[g0 + G_KV_Z] * (x[5] - s[S_VEL + 2]) + m * s[S_ACC + 2]
     # drag feed-forward (small-tilt approximation of the body drag at the reference velocity)
-    ax += p[P_DRAG_XY] * s[S_VEL]
-    ay += p[P_DRAG_XY] * s[S_VEL + 1]
-    az += p[P_DRAG_Z] * s[S_VEL + 2]
-    az -= m * p[P_G]
+    ax += p[p0 + P_DRAG_XY] * s[S_VEL]
+    ay += p[p0 + P_DRAG_XY] * s[S_VEL + 1]
+    az += p[p0 + P_DRAG_Z] * s[S_VEL + 2]
+    az -= m * p[p0 + P_G]
     # keep the desired force pointing up, and within the tilt limit
-    az_max = -0.1 * m * p[P_G]
+    az_max = -0.1 * m * p[p0 + P_G]
     if az > az_max:
         az = az_max
     h = math.sqrt(ax * ax + ay * ay)
-    h_max = g[G_TAN_TILT] * (-az)
+    h_max = g[g0 + G_TAN_TILT] * (-az)
     if h > h_max:
         ax *= h_max / h
         ay *= h_max / h
@@ -112,7 +123,7 @@ def so3_control(x: FloatArray, s: FloatArray, g: FloatArray, p: FloatArray, fm: 
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot_from_quat(x[6], x[7], x[8], x[9])
 
     f = -(ax * r02 + ay * r12 + az * r22)
-    fm[0] = max(f, 0.0)
+    fm[f0] = max(f, 0.0)
 
     yaw = s[S_YAW]
     c1x = math.cos(yaw)
@@ -146,11 +157,11 @@ def so3_control(x: FloatArray, s: FloatArray, g: FloatArray, p: FloatArray, fm: 
     # d/dt of -f b3 / m = j) plus the yaw rate about the vertical
     wdx = 0.0
     wdy = 0.0
-    if fm[0] > 1e-6:
+    if fm[f0] > 1e-6:
         jn = s[S_JERK]
         je = s[S_JERK + 1]
         jd = s[S_JERK + 2]
-        h = m / fm[0]
+        h = m / fm[f0]
         om1 = h * (jn * b2x + je * b2y + jd * b2z)  # about b1d
         om2 = -h * (jn * b1x + je * b1y + jd * b1z)  # about b2d
         wdx = om1 * b1x + om2 * b2x
@@ -166,30 +177,33 @@ def so3_control(x: FloatArray, s: FloatArray, g: FloatArray, p: FloatArray, fm: 
     ewy = wy - (r01 * wdx + r11 * wdy + r21 * wdz)
     ewz = wz - (r02 * wdx + r12 * wdy + r22 * wdz)
 
-    jx = p[P_JXX]
-    jy = p[P_JYY]
-    jz = p[P_JZZ]
-    fm[1] = -g[G_KR_XY] * erx - g[G_KW_XY] * ewx + (wy * jz * wz - wz * jy * wy)
-    fm[2] = -g[G_KR_XY] * ery - g[G_KW_XY] * ewy + (wz * jx * wx - wx * jz * wz)
-    fm[3] = -g[G_KR_Z] * erz - g[G_KW_Z] * ewz + (wx * jy * wy - wy * jx * wx) + jz * s[S_YAW_ACC]
+    jx = p[p0 + P_JXX]
+    jy = p[p0 + P_JYY]
+    jz = p[p0 + P_JZZ]
+    fm[f0 + 1] = -g[g0 + G_KR_XY] * erx - g[g0 + G_KW_XY] * ewx + (wy * jz * wz - wz * jy * wy)
+    fm[f0 + 2] = -g[g0 + G_KR_XY] * ery - g[g0 + G_KW_XY] * ewy + (wz * jx * wx - wx * jz * wz)
+    fm[f0 + 3] = (
+        -g[g0 + G_KR_Z] * erz - g[g0 + G_KW_Z] * ewz + (wx * jy * wy - wy * jx * wx) + jz * s[S_YAW_ACC]
+    )
 
 
 @kernel
-def mix(fm: FloatArray, p: FloatArray, w_cmd: FloatArray) -> None:
+def mix(fm: FloatArray, p: FloatArray, w_cmd: FloatArray, f0: int = 0, p0: int = 0, w0: int = 0) -> None:
     """Rotor speed commands (rad/s) into ``w_cmd[0:4]`` for thrust/moments ``fm`` (N, N m), saturated.
 
     Solves ``[w_i^2] = A^-1 fm``. Yaw has the lowest priority: the yaw moment is scaled down by the
     largest factor in [0, 1] that keeps every rotor inside ``[w_min, w_max]`` (when thrust and roll/pitch
-    alone allow it); whatever still leaves the range is clamped per rotor.
+    alone allow it); whatever still leaves the range is clamped per rotor. ``fm``, ``p`` and ``w_cmd``
+    start at the offsets ``f0``, ``p0``, ``w0`` (see :func:`so3_control`).
     """
-    w2min = p[P_W_MIN] * p[P_W_MIN]
-    w2max = p[P_W_MAX] * p[P_W_MAX]
+    w2min = p[p0 + P_W_MIN] * p[p0 + P_W_MIN]
+    w2max = p[p0 + P_W_MAX] * p[p0 + P_W_MAX]
     lam = 1.0
     for i in range(4):
         o = P_MIX_INV + 4 * i
-        base = p[o] * fm[0] + p[o + 1] * fm[1] + p[o + 2] * fm[2]
-        dyaw = p[o + 3] * fm[3]
-        w_cmd[i] = base
+        base = p[p0 + o] * fm[f0] + p[p0 + o + 1] * fm[f0 + 1] + p[p0 + o + 2] * fm[f0 + 2]
+        dyaw = p[p0 + o + 3] * fm[f0 + 3]
+        w_cmd[w0 + i] = base
         if base < w2min or base > w2max:
             continue  # this rotor saturates anyway; yaw cannot help
         if base + dyaw > w2max:
@@ -198,6 +212,6 @@ def mix(fm: FloatArray, p: FloatArray, w_cmd: FloatArray) -> None:
             lam = min(lam, (w2min - base) / dyaw)
     for i in range(4):
         o = P_MIX_INV + 4 * i
-        w2 = w_cmd[i] + lam * p[o + 3] * fm[3]
+        w2 = w_cmd[w0 + i] + lam * p[p0 + o + 3] * fm[f0 + 3]
         w2 = min(max(w2, w2min), w2max)
-        w_cmd[i] = math.sqrt(w2)
+        w_cmd[w0 + i] = math.sqrt(w2)

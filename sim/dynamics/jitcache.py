@@ -78,6 +78,15 @@ def kernel(fn: F) -> F:
     return cast(F, numba.njit(cache=True)(fn))
 
 
+def python_impl(fn: F) -> F:
+    """The plain-Python function behind a kernel (numba's ``py_func``): the same source, run by CPython.
+
+    For small helpers called from Python (a rotation of one state), where numba's dispatch costs more
+    than the arithmetic; the operations are the kernel's, so are the results.
+    """
+    return cast(F, getattr(fn, "py_func", fn))
+
+
 def kernel_digest() -> str:
     """SHA-256 (hex) over the names and source bytes of every kernel module."""
     h = hashlib.sha256()

@@ -162,22 +162,24 @@ def quad_vehicle_state(
     four rotor speeds (rad/s), the battery voltage (V) and the charge drawn (mAh).
     """
     rot = x[X_ROTOR : X_ROTOR + 4]
+    w = rot.tolist()
     extra = {
         "thrust_n": float(p[P_KF] * np.dot(rot, rot)),
-        "rotor0_radps": float(rot[0]),
-        "rotor1_radps": float(rot[1]),
-        "rotor2_radps": float(rot[2]),
-        "rotor3_radps": float(rot[3]),
+        "rotor0_radps": w[0],
+        "rotor1_radps": w[1],
+        "rotor2_radps": w[2],
+        "rotor3_radps": w[3],
         "battery_v": float(battery_v),
         "battery_used_mah": float(x[X_CHARGE] / 3.6),
     }
+    c = x[0:13].copy()  # one copy, four disjoint views: the state is read every autopilot tick
     return VehicleState(
         t_s=t_s,
-        pos_ned_m=x[0:3].copy(),
-        vel_ned_mps=x[3:6].copy(),
-        acc_ned_mps2=np.array(acc_ned_mps2, dtype=np.float64),
-        quat_wxyz=x[6:10].copy(),
-        omega_frd_radps=x[10:13].copy(),
+        pos_ned_m=c[0:3],
+        vel_ned_mps=c[3:6],
+        acc_ned_mps2=acc_ned_mps2.copy(),
+        quat_wxyz=c[6:10],
+        omega_frd_radps=c[10:13],
         on_ground=bool(on_ground),
         armed=armed,
         extra=extra,

@@ -37,6 +37,7 @@ def test_euler_quat_matrix_agree(roll, pitch, yaw):
     assert np.allclose(m @ m.T, np.eye(3), atol=1e-14)
     assert np.linalg.det(m) == pytest.approx(1.0, abs=1e-14)
     assert np.allclose(matrix(rot.rot_from_quat(*q)), m, atol=1e-14)
+    assert np.array_equal(rot.rot_of_quat_wxyz(np.array(q)), matrix(rot.rot_from_quat(*q)))
     assert np.allclose(rot.euler_from_quat(*q), (roll, pitch, yaw), atol=1e-9)
     assert rot.euler_of_quat_wxyz(np.array(q)) == rot.euler_from_quat(*q)
     assert rot.yaw_from_quat(*q) == rot.euler_from_quat(*q)[2]
@@ -71,3 +72,14 @@ def test_pitch_is_clamped_at_the_poles():
     r, p, y = rot.euler_from_quat(math.sqrt(0.5), 0.0, math.sqrt(0.5) * (1 + 1e-15), 0.0)
     assert p == pytest.approx(math.pi / 2)
     assert math.isfinite(r) and math.isfinite(y)
+
+
+def test_python_wrappers_give_the_kernels_bits():
+    rng = np.random.default_rng(3)
+    for q in rng.normal(size=(2000, 4)):
+        q /= np.linalg.norm(q)
+        assert rot.yaw_of_quat_wxyz(q) == rot.yaw_from_quat(*q)
+        assert rot.euler_of_quat_wxyz(q) == rot.euler_from_quat(*q)
+        assert np.array_equal(rot.rot_of_quat_wxyz(q), matrix(rot.rot_from_quat(*q)))
+        y = float(q[0]) * 4.0
+        assert np.array_equal(rot.quat_wxyz_from_yaw(y), np.array(rot.quat_from_yaw(y)))
