@@ -157,9 +157,10 @@ class RoverModel:
     @property
     def state(self) -> VehicleState:
         """Ground-truth state at the current sim time (z = 0, level, on the ground)."""
-        x = self._x
-        yaw = float(x[R_YAW])
-        v = float(x[R_V])
+        x = self._x.tolist()  # one conversion instead of seven scalar reads: read every autopilot tick
+        yaw = x[R_YAW]
+        v = x[R_V]
+        speed_cmd, yaw_rate_cmd = self._cmd.tolist()
         return VehicleState(
             t_s=self.t_s,
             pos_ned_m=np.array([x[R_N], x[R_E], 0.0]),
@@ -169,11 +170,7 @@ class RoverModel:
             omega_frd_radps=np.array([0.0, 0.0, x[R_R]]),
             on_ground=True,
             armed=self._armed,
-            extra={
-                "speed_mps": v,
-                "speed_cmd_mps": float(self._cmd[0]),
-                "yaw_rate_cmd_radps": float(self._cmd[1]),
-            },
+            extra={"speed_mps": v, "speed_cmd_mps": speed_cmd, "yaw_rate_cmd_radps": yaw_rate_cmd},
         )
 
     def set_armed(self, armed: bool) -> None:
