@@ -130,8 +130,10 @@ def _derived_aircraft_dir(af: QuadAirframe) -> Path | None:
         loc = root.find(f"external_reactions/force[@name='rotor{i}']/location")
         assert loc is not None
         # structural frame: x aft (= -x_FRD), y right, z up
-        loc.find("x").text = repr(-ROTOR_X[i] * d)  # type: ignore[union-attr]
-        loc.find("y").text = repr(ROTOR_Y[i] * d)  # type: ignore[union-attr]
+        for axis, value in (("x", -ROTOR_X[i] * d), ("y", ROTOR_Y[i] * d)):
+            el = loc.find(axis)
+            assert el is not None
+            el.text = repr(value)
     for contact in root.findall("ground_reactions/contact"):
         loc = contact.find("location")
         assert loc is not None
