@@ -891,7 +891,8 @@ class GameRunner:
         """Put vehicles into their hold mode, healthiest link first (best effort: errors are logged)."""
         self.supervisor.release()
         self._stream.clear()
-        for agent in sorted(agents, key=lambda ag: ag.link.age_s()):
+        # healthy links first (a dead one costs its retries); otherwise defender, then intruder
+        for agent in sorted(agents, key=lambda ag: ag.link.age_s() > 0.5 * ag.link.link_timeout_s):
             link = agent.link
             if agent.profile is None or link.heartbeat is None:
                 continue

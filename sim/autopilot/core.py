@@ -32,6 +32,7 @@ from sim.autopilot.flavour import (
     ModeSpec,
 )
 from sim.autopilot.params import ParamError, ParamTable
+from sim.rotation import yaw_of_quat_wxyz
 from sim.vehicle import MotionRef, VehicleModel, VehicleState
 
 ARM_FORCE_MAGIC = 21196
@@ -64,11 +65,6 @@ class _Target:
     ref: MotionRef
     t_s: float
     has_pos: bool
-
-
-def _yaw_of(q_wxyz: np.ndarray) -> float:
-    w, x, y, z = (float(v) for v in q_wxyz)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 class Autopilot:
@@ -374,7 +370,7 @@ class Autopilot:
         st = self.state
         self._takeoff_z = -float(alt_m)
         self._hold_pos = np.array([st.pos_ned_m[0], st.pos_ned_m[1], -float(alt_m)])
-        self._hold_yaw = _yaw_of(st.quat_wxyz)
+        self._hold_yaw = yaw_of_quat_wxyz(st.quat_wxyz)
         spool_s = self.flavour.takeoff_spool_s
         if spool_s > 0.0 and self.landed:
             # ArduCopter: motors spool up, then the climb; "landed" until the copter leaves the ground
@@ -458,7 +454,7 @@ class Autopilot:
         if ref.yaw_rad is not None or ref.yaw_rate_radps is not None:
             return ref
         return MotionRef(
-            ref.pos_ned_m, ref.vel_ned_mps, ref.acc_ned_mps2, _yaw_of(self.state.quat_wxyz), None
+            ref.pos_ned_m, ref.vel_ned_mps, ref.acc_ned_mps2, yaw_of_quat_wxyz(self.state.quat_wxyz), None
         )
 
     def _setpoints_streaming(self) -> bool:
@@ -487,7 +483,7 @@ class Autopilot:
     def _capture_hold(self) -> None:
         st = self.state
         self._hold_pos = st.pos_ned_m.copy()
-        self._hold_yaw = _yaw_of(st.quat_wxyz)
+        self._hold_yaw = yaw_of_quat_wxyz(st.quat_wxyz)
 
     def _set_ref(self, ref: MotionRef) -> None:
         self._ref = ref

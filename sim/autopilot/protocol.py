@@ -27,6 +27,7 @@ from sim.autopilot.flavour import (
     param_int,
 )
 from sim.autopilot.params import ParamError
+from sim.rotation import euler_of_quat_wxyz, rot_of_quat_wxyz
 from sim.vehicle import MotionRef, VehicleState
 
 MsgId = int
@@ -151,27 +152,6 @@ class Advance:
     target_component: int
     target_ms: int | None = None
     setpoint_stamp: int = 0
-
-
-def quat_to_euler(q_wxyz: np.ndarray) -> tuple[float, float, float]:
-    """Scalar-first quaternion (body FRD -> NED) to roll, pitch, yaw in radians (ZYX)."""
-    w, x, y, z = (float(v) for v in q_wxyz)
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
-def quat_to_rot(q_wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrix body FRD -> NED of a scalar-first quaternion."""
-    w, x, y, z = (float(v) for v in q_wxyz)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 class StreamSchedule:
@@ -523,7 +503,7 @@ class VehicleProtocol:
         body = frame in (mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED)
         c = s = 0.0
         if body:
-            _, _, psi = quat_to_euler(st.quat_wxyz)
+            _, _, psi = euler_of_quat_wxyz(st.quat_wxyz)
             c, s = math.cos(psi), math.sin(psi)
 
         def rot(v: np.ndarray) -> np.ndarray:
@@ -798,7 +778,7 @@ class VehicleProtocol:
     def attitude(self) -> mav.MAVLink_message:
         """ATTITUDE (roll, pitch, yaw and body rates)."""
         st = self._st()
-        r, p, y = quat_to_euler(st.quat_wxyz)
+        r, p, y = euler_of_quat_wxyz(st.quat_wxyz)
         w = st.omega_frd_radps
         return mav.MAVLink_attitude_message(self._time_boot_ms(), r, p, y, w[0], w[1], w[2])
 
@@ -823,7 +803,7 @@ class VehicleProtocol:
         return self.origin.from_ned(self._st().pos_ned_m)
 
     def _heading_cdeg(self) -> int:
-        _, _, yaw = quat_to_euler(self._st().quat_wxyz)
+        _, _, yaw = euler_of_quat_wxyz(self._st().quat_wxyz)
         return round(math.degrees(yaw) % 360.0 * 100.0) % 36000
 
     def global_position_int(self) -> mav.MAVLink_message:
@@ -874,7 +854,7 @@ class VehicleProtocol:
         """ODOMETRY: pose in LOCAL_NED, velocity and rates in BODY_FRD."""
         st = self._st()
         q = st.quat_wxyz
-        v_body = quat_to_rot(q).T @ st.vel_ned_mps
+        v_body = rot_of_quat_wxyz(q).T @ st.vel_ned_mps
         w = st.omega_frd_radps
         nan21 = [math.nan] + [0.0] * 20
         return mav.MAVLink_odometry_message(
