@@ -14,8 +14,9 @@ from typing import NoReturn
 
 from perimeter_mav.game.errors import GameInputError
 from perimeter_mav.link.endpoint import EndpointError
+from perimeter_mav.records import GameResult
 from perimeter_mav.runner.processes import SimStartError
-from perimeter_mav.runner.scenario import ScenarioError
+from perimeter_mav.scenario import ScenarioError
 
 
 class CliError(Exception):
@@ -117,25 +118,26 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     raise CliError(f"perimeter-mav bench: unknown benchmark {args.what!r}")
 
 
-def _summary_lines(result: dict) -> list[str]:
-    fo = result.get("first_order") or {}
+def _summary_lines(result: GameResult) -> list[str]:
+    fo = result.first_order
     lines = []
-    winner = result.get("winner")
-    if winner:
+    if result.winner:
+        fo_t = 0.0 if fo.t_final_s is None else fo.t_final_s
         lines.append(
-            f"{winner} wins by {result['terminal_event']} at t = {result['t_final_s']:.2f} s "
-            f"(first-order theory: {fo.get('winner')} by {fo.get('terminal_event')} at t = {fo.get('t_final_s', 0):.2f} s)"
+            f"{result.winner} wins by {result.terminal_event} at t = {result.t_final_s:.2f} s "
+            f"(first-order theory: {fo.winner} by {fo.terminal_event} at t = {fo_t:.2f} s)"
         )
     for key in ("l_d_over_R", "l_s_over_R"):
-        if result.get(key) is not None or fo.get(key) is not None:
-            mine = "n/a" if result.get(key) is None else f"{result[key]:.4f}"
-            theory = "n/a" if fo.get(key) is None else f"{fo[key]:.4f}"
-            lines.append(f"{key.replace('_over_R', ' / R')}: {mine} (first-order: {theory})")
-    loop = result.get("loop") or {}
-    if loop.get("ticks"):
+        mine, theory = getattr(result, key), getattr(fo, key)
+        if mine is not None or theory is not None:
+            m = "n/a" if mine is None else f"{mine:.4f}"
+            th = "n/a" if theory is None else f"{theory:.4f}"
+            lines.append(f"{key.replace('_over_R', ' / R')}: {m} (first-order: {th})")
+    loop = result.loop
+    if loop.ticks:
         lines.append(
-            f"loop: {loop['ticks']} ticks, decision latency median {loop['decision_latency_us_median']:.0f} us, "
-            f"p99 {loop['decision_latency_us_p99']:.0f} us, {loop['realtime_factor']:.1f}x real time"
+            f"loop: {loop.ticks} ticks, decision latency median {loop.decision_latency_us_median:.0f} us, "
+            f"p99 {loop.decision_latency_us_p99:.0f} us, {loop.realtime_factor:.1f}x real time"
         )
     return lines
 
@@ -162,21 +164,21 @@ def _clock_args(args: argparse.Namespace) -> tuple[bool, float]:
     return True, 1.0
 
 
-def _finish(args: argparse.Namespace, result: dict) -> int:
+def _finish(args: argparse.Namespace, result: GameResult) -> int:
     from perimeter_mav.runner.demo import write_result
 
     if args.json:
         write_result(args.json, result)
-    if result.get("error"):
+    if result.error:
         print(
-            f"perimeter-mav {args.command}: game not finished ({result.get('terminal_event')}): {result['error']}",
+            f"perimeter-mav {args.command}: game not finished ({result.terminal_event}): {result.error}",
             file=sys.stderr,
         )
     for line in _summary_lines(result):
         print(line)
     if args.json:
         print(f"result written to {args.json}")
-    return 0 if result.get("winner") else 1
+    return 0 if result.winner else 1
 
 
 def _recorder(args: argparse.Namespace, scenario: object):  # -> Recorder
@@ -195,7 +197,7 @@ def _recorder(args: argparse.Namespace, scenario: object):  # -> Recorder
         raise CliError(f"perimeter-mav {args.command}: {exc}") from None
 
 
-def _recorded(rec: object, play: object) -> dict:
+def _recorded(rec: object, play: object) -> GameResult:
     """Run ``play(recorder)``, hand the result to the recorder, always close it."""
     from perimeter_mav.telemetry import record_result
 
@@ -217,7 +219,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from importlib.resources import files
 
     from perimeter_mav.runner.demo import run_sim_game
-    from perimeter_mav.runner.scenario import load_scenario
+    from perimeter_mav.scenario import load_scenario
 
     scenario = load_scenario(str(files("mission") / "demo.toml"))
     if args.sitl:
@@ -285,7 +287,7 @@ def _demo_sitl(args: argparse.Namespace, scenario: object) -> int:
 
 def _cmd_play(args: argparse.Namespace) -> int:
     from perimeter_mav.runner.demo import play_on_links
-    from perimeter_mav.runner.scenario import load_scenario
+    from perimeter_mav.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     center = None
@@ -311,7 +313,11 @@ def _cmd_play(args: argparse.Namespace) -> int:
             f"  centre {center or scenario.center}, R = {scenario.R_m} m, fence radius {scenario.fence_radius} m, "
             f"altitude {scenario.fence_altitude} m"
         )
-        print(f"  first-order prediction: {first_order_reference(scenario)}")
+        fo = first_order_reference(scenario)
+        print(
+            f"  first-order prediction: {fo.winner} by {fo.terminal_event} at t = {fo.t_final_s:.2f} s, "
+            f"l_d / R = {fo.l_d_over_R}, l_s / R = {fo.l_s_over_R}"
+        )
         return 0
     rec = _recorder(args, scenario)
     result = _recorded(

@@ -21,8 +21,8 @@ import numpy as np
 
 from perimeter_mav.game.breaching import solve
 from perimeter_mav.game.pointgame import l_s_over_R
-from perimeter_mav.runner.game_runner import first_order_game, scenario_dict
-from perimeter_mav.runner.scenario import Scenario, load_scenario, validate
+from perimeter_mav.runner.game_runner import first_order_game
+from perimeter_mav.scenario import Scenario, load_scenario, validate
 from perimeter_mav.telemetry import TeeRecorder, record_result
 
 # terminal reading of the comparative study -> (scenario game.terminal, game.l_s_event)
@@ -124,7 +124,7 @@ def play_point(s: Scenario, *, record: bool) -> tuple[dict[str, Any], dict[str, 
 
 
 def _scenario_columns(s: Scenario) -> dict[str, Any]:
-    d = scenario_dict(s)
+    d = s.to_json()
     keep = (
         "R_m",
         "psi0_rad",
@@ -213,27 +213,29 @@ def execute(spec: RunSpec, out_dir: str) -> dict[str, Any]:
                 if fan is not None:
                     fan.close()
             row["fdm"], row["wind"] = spec.fdm, spec.wind
-            for k in ("winner", "terminal_event", "t_final_s", "l_d_over_R", "l_s_over_R"):
-                row[k] = result.get(k)
-            base = result.get("defender_base")
-            row["t_defender_base_s"] = None if base is None else base["t_s"]
+            row.update(
+                winner=result.winner,
+                terminal_event=result.terminal_event,
+                t_final_s=result.t_final_s,
+                l_d_over_R=result.l_d_over_R,
+                l_s_over_R=result.l_s_over_R,
+            )
+            base = result.defender_base
+            row["t_defender_base_s"] = None if base is None else base.t_s
             row["l_s_at_defender_base_over_R"] = (
                 None
                 if base is None
-                else l_s_over_R(np.asarray(base["defender_g_m"]), np.asarray(base["intruder_g_m"]), sv.R_m)
+                else l_s_over_R(np.asarray(base.defender_g_m), np.asarray(base.intruder_g_m), sv.R_m)
             )
-            loop = result.get("loop") or {}
-            row["sim_ticks"] = loop.get("ticks")
-            row["sim_realtime_factor"] = loop.get("realtime_factor")
-            row["sim_game_wall_s"] = loop.get("wall_s")
-            starts = [e["t_s"] for e in result.get("events", []) if e["text"] == "game start"]
+            row["sim_ticks"] = result.loop.ticks
+            row["sim_realtime_factor"] = result.loop.realtime_factor
+            row["sim_game_wall_s"] = result.loop.wall_s
+            starts = result.event_times("game start")
             row["sim_start_procedure_s"] = starts[0] if starts else None
-            row["error"] = result.get("error")
-            if result.get("terminal_event") == "interrupted":
+            row["error"] = result.error
+            if result.terminal_event == "interrupted":
                 row["status"] = "interrupted"
-            elif result.get("error") or (
-                result.get("winner") is None and result.get("terminal_event") != "timeout"
-            ):
+            elif result.error or (result.winner is None and result.terminal_event != "timeout"):
                 row["status"] = "failed"
             else:
                 row["status"] = "ok"

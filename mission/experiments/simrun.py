@@ -33,10 +33,11 @@ from typing import Any
 import numpy as np
 
 from perimeter_mav.link.vehicle_link import LocalState, VehicleLink
+from perimeter_mav.records import GameResult, TickRecord
 from perimeter_mav.runner.demo import sim_homes
 from perimeter_mav.runner.game_runner import GameRunner
 from perimeter_mav.runner.processes import sim_pair
-from perimeter_mav.runner.scenario import Scenario, validate
+from perimeter_mav.scenario import Scenario, validate
 
 # Start-procedure speed limits of the defender (ArduPilot names, cm/s). They only bind while the defender
 # flies to its start point: in the game it is commanded at v_D <= 1 m/s, well below the defaults (5 m/s
@@ -175,11 +176,11 @@ class TrajectoryRecorder:
     def scene(self, *, R_m: float, fence_radius_m: float, fence_altitude_m: float) -> None:
         """Not needed."""
 
-    def tick(self, t_s: float, tick: int, data: dict[str, Any]) -> None:
+    def tick(self, record: TickRecord) -> None:
         """Keep the two positions."""
-        self.t_s.append(float(t_s))
-        self.defender_pos_g_m.append([float(x) for x in data["defender_pos_g_m"]])
-        self.intruder_pos_g_m.append([float(x) for x in data["intruder_pos_g_m"]])
+        self.t_s.append(float(record.t_s))
+        self.defender_pos_g_m.append([float(x) for x in record.defender_pos_g_m])
+        self.intruder_pos_g_m.append([float(x) for x in record.intruder_pos_g_m])
 
     def event(self, t_s: float, text: str, level: str = "info") -> None:
         """Not needed."""
@@ -205,7 +206,7 @@ def run_sim_varied(
     fast_start: bool = True,
     fdm: str = "native",
     wind: str = "",
-) -> dict[str, Any]:
+) -> GameResult:
     """Play ``s`` (already varied by :func:`apply_variation`) on two lockstep sims; returns the result."""
     d_home, a_home = sim_homes(s)
     with tempfile.TemporaryDirectory(prefix="perimeter-exp-") as tmp:
@@ -248,5 +249,5 @@ def run_sim_varied(
             finally:
                 d.close()
                 a.close()
-    result["sim_args"] = {"defender": d_extra, "intruder": [f"--seed={v.seed}", *wind_args]}
+    result.sim_args = {"defender": d_extra, "intruder": [f"--seed={v.seed}", *wind_args]}
     return result

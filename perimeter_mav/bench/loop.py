@@ -11,7 +11,7 @@ import statistics
 from importlib.resources import files
 
 from perimeter_mav.runner.demo import run_sim_game
-from perimeter_mav.runner.scenario import load_scenario
+from perimeter_mav.scenario import load_scenario
 
 
 def run(repeats: int = 3, autopilot: str = "ardupilot") -> dict[str, float]:
@@ -20,12 +20,12 @@ def run(repeats: int = 3, autopilot: str = "ardupilot") -> dict[str, float]:
     med, p99, rtf = [], [], []
     for _ in range(repeats):
         res = run_sim_game(scenario, lockstep=True, autopilot=autopilot, log=lambda _m: None)
-        loop = res["loop"]
-        if not loop.get("ticks"):
-            raise RuntimeError(f"the benchmark game did not run: {res.get('error')}")
-        med.append(loop["decision_latency_us_median"])
-        p99.append(loop["decision_latency_us_p99"])
-        rtf.append(loop["realtime_factor"])
+        loop = res.loop
+        if not loop.ticks:
+            raise RuntimeError(f"the benchmark game did not run: {res.error}")
+        med.append(loop.decision_latency_us_median)
+        p99.append(loop.decision_latency_us_p99)
+        rtf.append(loop.realtime_factor)
     return {
         "decision_latency_us_median": statistics.median(med),
         "decision_latency_us_p99": statistics.median(p99),

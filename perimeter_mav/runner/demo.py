@@ -7,24 +7,24 @@ import math
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from perimeter_mav.geo import GeoOrigin
 from perimeter_mav.link.vehicle_link import VehicleLink
+from perimeter_mav.records import GameResult
 from perimeter_mav.runner.game_runner import GameRunner
 from perimeter_mav.runner.processes import sim_pair
-from perimeter_mav.runner.scenario import Scenario
+from perimeter_mav.scenario import Scenario
 from perimeter_mav.telemetry.base import Recorder
 
 
-def write_result(path: str | Path, result: dict[str, Any]) -> None:
+def write_result(path: str | Path, result: GameResult) -> None:
     """Write the result JSON atomically (a crash never leaves half a file)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text(json.dumps(result, indent=2, default=_json_default) + "\n", encoding="utf-8")
+    tmp.write_text(json.dumps(result.to_json(), indent=2, default=_json_default) + "\n", encoding="utf-8")
     os.replace(tmp, p)
 
 
@@ -65,8 +65,8 @@ def play_on_links(
     warn: Callable[[str], None] | None = None,
     center: tuple[float, float, float] | None = None,
     signing_key: str | None = None,
-) -> dict[str, Any]:
-    """Connect to two vehicles and play the scenario; always returns a result dict."""
+) -> GameResult:
+    """Connect to two vehicles and play the scenario; always returns a result."""
     d = VehicleLink(defender_url, name="defender", signing_key=signing_key)
     try:
         a = VehicleLink(intruder_url, name="intruder", signing_key=signing_key)
@@ -76,7 +76,7 @@ def play_on_links(
     try:
         runner = GameRunner(s, d, a, lockstep=lockstep, recorder=recorder, log=log, warn=warn, center=center)
         result = runner.run()
-        result["defender_url"], result["intruder_url"] = defender_url, intruder_url
+        result.defender_url, result.intruder_url = defender_url, intruder_url
         return result
     finally:
         d.close()
@@ -96,7 +96,7 @@ def run_sim_game(
     extra_sim_args: tuple[str, ...] = (),
     defender_args: tuple[str, ...] = (),
     intruder_args: tuple[str, ...] = (),
-) -> dict[str, Any]:
+) -> GameResult:
     """Start two perimeter-sim processes, play the scenario on them, stop them.
 
     ``extra_sim_args`` go to both vehicles, ``defender_args`` / ``intruder_args`` to one (e.g.
@@ -138,8 +138,8 @@ def run_sim_game(
             f"vehicles up: defender {dp.url}, intruder {ap.url} ({'lockstep' if lockstep else f'x{speedup:g}'})"
         )
         result = play_on_links(s, dp.url, ap.url, lockstep=lockstep, recorder=recorder, log=log, warn=warn)
-        result["autopilot"] = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
-        result["vehicles"] = {"defender": dp.ready_line, "intruder": ap.ready_line}
+        result.autopilot = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
+        result.vehicles = {"defender": dp.ready_line, "intruder": ap.ready_line}
         return result
 
 
@@ -152,7 +152,7 @@ def run_sitl_game(
     recorder: Recorder | None = None,
     log: Callable[[str], None] = print,
     warn: Callable[[str], None] | None = None,
-) -> dict[str, Any]:
+) -> GameResult:
     """Play the scenario on real SITL vehicles started from a build, in realtime at ``speedup``.
 
     ArduPilot: Copter defender and Rover intruder; PX4: SIH quad and ackermann rover. The vehicles are
@@ -199,8 +199,8 @@ def run_sitl_game(
         result = play_on_links(
             s, procs[0].url, procs[1].url, lockstep=False, recorder=recorder, log=log, warn=warn
         )
-        result["autopilot"] = {"defender": f"{autopilot} SITL", "intruder": f"{autopilot} SITL"}
-        result["vehicles"] = {"defender": procs[0].ready_line, "intruder": procs[1].ready_line}
+        result.autopilot = {"defender": f"{autopilot} SITL", "intruder": f"{autopilot} SITL"}
+        result.vehicles = {"defender": procs[0].ready_line, "intruder": procs[1].ready_line}
         return result
     finally:
         for p in reversed(procs):

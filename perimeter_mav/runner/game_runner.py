@@ -30,8 +30,7 @@ import selectors
 import statistics
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,8 +56,21 @@ from perimeter_mav.link.lockstep import LockstepDriver
 from perimeter_mav.link.profiles import AutopilotProfile, UnsupportedAutopilotError, profile_for
 from perimeter_mav.link.vehicle_link import StatusText, VehicleLink
 from perimeter_mav.mavwire import mavlink2 as M
-from perimeter_mav.runner.scenario import Scenario
+from perimeter_mav.records import (
+    BaseRecord,
+    FirstOrder,
+    GameEvent,
+    GameResult,
+    Level,
+    LinkSummary,
+    LoopSummary,
+    TerminalRecord,
+    TickRecord,
+    terminal_positions,
+    winner_of,
+)
 from perimeter_mav.runner.supervision import SupervisionError, Supervisor
+from perimeter_mav.scenario import Scenario
 from perimeter_mav.strategy import Command, GameParams, Observation, make_strategy
 from perimeter_mav.telemetry.base import NullRecorder, Recorder
 
@@ -102,8 +114,8 @@ class LoopStats:
     t_game_s: float = 0.0
     lockstep_repeats: int = 0
 
-    def summary(self) -> dict[str, float | int | None]:
-        """The loop statistics of the result JSON."""
+    def summary(self) -> LoopSummary:
+        """The loop statistics of the result."""
         wall = max(self.wall_end_s - self.wall_start_s, 1e-9) if self.wall_start_s else 0.0
 
         def pct(values: list[float], q: float) -> float | None:
@@ -111,18 +123,18 @@ class LoopStats:
                 return None
             return float(np.percentile(values, q))
 
-        return {
-            "ticks": self.ticks,
-            "rate_hz": self.ticks / wall if self.ticks and wall else 0.0,
-            "wall_s": wall,
-            "realtime_factor": self.t_game_s / wall if self.ticks and wall else None,
-            "decision_latency_us_median": statistics.median(self.latency_us) if self.latency_us else None,
-            "decision_latency_us_p99": pct(self.latency_us, 99),
-            "setpoint_age_ms_median": statistics.median(self.state_age_ms) if self.state_age_ms else None,
-            "setpoint_age_ms_max": max(self.state_age_ms) if self.state_age_ms else None,
-            "state_skew_ms_max": max(self.skew_ms) if self.skew_ms else None,
-            "lockstep_repeats": self.lockstep_repeats,
-        }
+        return LoopSummary(
+            ticks=self.ticks,
+            rate_hz=self.ticks / wall if self.ticks and wall else 0.0,
+            wall_s=wall,
+            realtime_factor=self.t_game_s / wall if self.ticks and wall else None,
+            decision_latency_us_median=statistics.median(self.latency_us) if self.latency_us else None,
+            decision_latency_us_p99=pct(self.latency_us, 99),
+            setpoint_age_ms_median=statistics.median(self.state_age_ms) if self.state_age_ms else None,
+            setpoint_age_ms_max=max(self.state_age_ms) if self.state_age_ms else None,
+            state_skew_ms_max=max(self.skew_ms) if self.skew_ms else None,
+            lockstep_repeats=self.lockstep_repeats,
+        )
 
 
 @dataclass(slots=True)
@@ -171,7 +183,7 @@ class GameRunner:
         self.stats = LoopStats()
         self.t_game_s = 0.0
         self.sim_time_s = 0.0
-        self.events: list[dict[str, Any]] = []
+        self.events: list[GameEvent] = []
         params = GameParams(
             R=scenario.R_m,
             nu=scenario.nu,
@@ -208,8 +220,8 @@ class GameRunner:
             self._sel.register(agent.link.fileno(), selectors.EVENT_READ)
 
     # ----------------------------------------------------------------- events
-    def _event(self, text: str, level: str = "info") -> None:
-        self.events.append({"t_s": round(self.sim_time_s, 6), "text": text, "level": level})
+    def _event(self, text: str, level: Level = "info") -> None:
+        self.events.append(GameEvent(self.sim_time_s, text, level))
         self.rec.event(self.sim_time_s, text, level)
         line = f"[{self.sim_time_s:8.2f} s] {text}"
         if level in ("warning", "error", "critical", "alert", "emergency"):
@@ -221,7 +233,7 @@ class GameRunner:
         return self.d if link is self.d.link else self.a
 
     def _on_statustext(self, link: VehicleLink, st: StatusText) -> None:
-        level = st.level if st.severity <= WARNING_SEVERITY else "info"
+        level: Level = st.level if st.severity <= WARNING_SEVERITY else "info"  # type: ignore[assignment]
         self._event(f"{self._agent_of(link).role} says: {st.text}", level)
 
     # ----------------------------------------------------------------- time
@@ -691,8 +703,8 @@ class GameRunner:
                 self._event(f"{agent.role}: could not restore {name} = {old:g}: {exc}", "warning")
 
     # ----------------------------------------------------------------- the game
-    def play(self) -> dict[str, Any]:
-        """The cross-feedback loop until the terminal event; returns the terminal record."""
+    def play(self) -> tuple[TerminalRecord, TerminalRecord | None]:
+        """The cross-feedback loop until the terminal event; returns it and the defender's base record."""
         s = self.s
         R = s.R_m
         self._event("game start")
@@ -700,7 +712,7 @@ class GameRunner:
         self.rec.scene(R_m=R, fence_radius_m=s.fence_radius, fence_altitude_m=s.fence_altitude)
         self.stats.wall_start_s = time.monotonic()
         prev: tuple[float, FloatArray, FloatArray] | None = None
-        base_record: dict[str, Any] | None = None
+        base_record: TerminalRecord | None = None
         while True:
             self.step(fresh_states=True)
             dl, al = self.d.link.local, self.a.link.local
@@ -720,7 +732,7 @@ class GameRunner:
                 hit = "capture"
             if base_record is None and z_d <= s.base_tolerance_m:
                 base_record = self._terminal_record(prev, t, pd, pa_ground, "defender_base")
-                self._event(f"defender reached the base at t = {base_record['t_s']:.2f} s")
+                self._event(f"defender reached the base at t = {base_record.t_s:.2f} s")
                 if s.terminal == "defender_base" and hit is None:
                     hit = "defender_base"
             if hit is None and t >= s.max_game_time_s:
@@ -728,15 +740,14 @@ class GameRunner:
             if hit is not None:
                 rec = (
                     base_record
-                    if hit == "defender_base"
+                    if hit == "defender_base" and base_record is not None
                     else self._terminal_record(prev, t, pd, pa_ground, hit)
                 )
                 self.stats.wall_end_s = time.monotonic()
                 self.stats.t_game_s = t
-                rec["defender_base"] = base_record
-                winner = {"breach": "intruder", "capture": "defender", "defender_base": "defender"}.get(hit)
-                self._event(f"terminal event: {hit} at t = {rec['t_s']:.2f} s ({winner or 'no'} winner)")
-                return rec
+                winner = winner_of(hit)
+                self._event(f"terminal event: {hit} at t = {rec.t_s:.2f} s ({winner or 'no'} winner)")
+                return rec, base_record
             # --- decide and command (on the newest states there are: a stale one is the degraded case)
             t_sent, dcmd, acmd, d_pos, a_pos = self.decide_and_send(t, pd, pa)
             newer = max(dl.rx_mono_s, al.rx_mono_s)
@@ -746,27 +757,23 @@ class GameRunner:
             self.stats.state_age_ms.append(max(age_d, age_a) * 1e3)
             self.stats.skew_ms.append(abs(age_d - age_a) * 1e3)  # the two states' capture instants apart
             self.rec.tick(
-                t,
-                self.stats.ticks,
-                {
-                    "defender_pos_g_m": pd,
-                    "intruder_pos_g_m": pa,
-                    "defender_vel_g_mps": self.d.frame.ned_vel_to_game(dl.vel_ned_mps)
-                    if self.d.frame
-                    else None,
-                    "intruder_vel_g_mps": self.a.frame.ned_vel_to_game(al.vel_ned_mps)
-                    if self.a.frame
-                    else None,
-                    "defender_quat_wxyz": self.d.link.attitude_q,
-                    "defender_cmd_g_m": d_pos,
-                    "intruder_cmd_g_m": a_pos,
-                    "aim_defender_g_m": dcmd.aim_g_m,
-                    "aim_intruder_g_m": acmd.aim_g_m,
-                    "latency_us": self.stats.latency_us[-1],
-                    "state_age_ms": self.stats.state_age_ms[-1],
-                    "defender_mode": self.d.link.mode_name,
-                    "intruder_mode": self.a.link.mode_name,
-                },
+                TickRecord(
+                    t_s=t,
+                    tick=self.stats.ticks,
+                    defender_pos_g_m=pd,
+                    intruder_pos_g_m=pa,
+                    defender_vel_g_mps=self.d.frame.ned_vel_to_game(dl.vel_ned_mps) if self.d.frame else None,
+                    intruder_vel_g_mps=self.a.frame.ned_vel_to_game(al.vel_ned_mps) if self.a.frame else None,
+                    defender_quat_wxyz=self.d.link.attitude_q,
+                    defender_cmd_g_m=d_pos,
+                    intruder_cmd_g_m=a_pos,
+                    aim_defender_g_m=dcmd.aim_g_m,
+                    aim_intruder_g_m=acmd.aim_g_m,
+                    latency_us=self.stats.latency_us[-1],
+                    state_age_ms=self.stats.state_age_ms[-1],
+                    defender_mode=self.d.link.mode_name,
+                    intruder_mode=self.a.link.mode_name,
+                )
             )
             prev = (t, pd, pa_ground)
             self.stats.t_game_s = t
@@ -870,7 +877,7 @@ class GameRunner:
         pd: FloatArray,
         pa: FloatArray,
         event: str,
-    ) -> dict[str, Any]:
+    ) -> TerminalRecord:
         """Both positions at the event, linearly interpolated to the crossing inside the last tick."""
         frac = 1.0
         if prev is not None and event in ("breach", "defender_base"):
@@ -884,7 +891,7 @@ class GameRunner:
             pd = pdp + frac * (pd - pdp)
             pa = pap + frac * (pa - pap)
             t = tp + frac * (t - tp)
-        return {"event": event, "t_s": t, "defender_pos_g_m": pd, "intruder_pos_g_m": pa}
+        return TerminalRecord(event, t, pd, pa)
 
     # ----------------------------------------------------------------- the end
     def hold(self, agents: list[_Agent]) -> None:
@@ -921,10 +928,10 @@ class GameRunner:
             self._service()
 
     # ----------------------------------------------------------------- everything
-    def run(self) -> dict[str, Any]:
+    def run(self) -> GameResult:
         """Connect, start, play, hold; always returns a result (with ``error`` if it did not finish)."""
-        result: dict[str, Any] = {"scenario": scenario_dict(self.s), "lockstep": self.lockstep}
-        terminal: dict[str, Any] | None = None
+        terminal: tuple[TerminalRecord, TerminalRecord | None] | None = None
+        failure: tuple[str, str] | None = None  # (terminal_event, error)
         hold = list(self.agents)
         warm_up()  # compile / load the solver kernels now: never inside the start procedure or the game
         try:
@@ -935,17 +942,14 @@ class GameRunner:
             self.apply_gcs_failsafe()
             terminal = self.play()
         except KeyboardInterrupt:
-            result["error"] = "interrupted (Ctrl-C): both vehicles put into hold"
-            result["terminal_event"] = "interrupted"
+            failure = ("interrupted", "interrupted (Ctrl-C): both vehicles put into hold")
         except SupervisionError as exc:
             # the vehicle that misbehaved is left alone (a pilot may have it); the other one holds
-            result["error"] = str(exc)
-            result["terminal_event"] = exc.event
+            failure = (exc.event, str(exc))
             hold = [agent for agent in self.agents if agent.role != exc.role]
             self._event(str(exc), "error")
         except (LinkError, FenceError, GameAbortedError) as exc:
-            result["error"] = str(exc)
-            result["terminal_event"] = "link_lost" if isinstance(exc, LinkLostError) else "aborted"
+            failure = ("link_lost" if isinstance(exc, LinkLostError) else "aborted", str(exc))
             self._event(str(exc), "error")
         finally:
             if not self.stats.wall_end_s:
@@ -953,79 +957,62 @@ class GameRunner:
             with contextlib.suppress(KeyboardInterrupt):
                 self.hold(hold)
                 self.restore_params()
-        outcome = self.metrics(terminal)
-        if "terminal_event" in result:  # interrupted / link lost / aborted: keep the reason
-            outcome.pop("terminal_event", None)
-        result.update(outcome)
-        result["links"] = {agent.role: self._link_summary(agent.link) for agent in self.agents}
-        result["events"] = self.events
+        result = GameResult(
+            R=self.s.R_m,
+            terminal_event="aborted",
+            first_order=first_order_reference(self.s),
+            scenario=self.s.to_json(),
+            lockstep=self.lockstep,
+            loop=self.stats.summary(),
+            events=self.events,
+            links={agent.role: self._link_summary(agent.link) for agent in self.agents},
+        )
+        if terminal is not None:
+            self._outcome(result, *terminal)
+        if failure is not None:  # interrupted / link lost / aborted: keep the reason
+            result.terminal_event, result.error = failure
         return result
 
     @staticmethod
-    def _link_summary(link: VehicleLink) -> dict[str, Any]:
+    def _link_summary(link: VehicleLink) -> LinkSummary:
         """What went over one link: counts of messages, drops, repeats; the clock estimate."""
         c = link.counters
         rtt = link.clock_sync.rtt_s
-        return {
-            "endpoint": str(link.endpoint),
-            "rx_messages": c.rx_messages,
-            "rx_bad": c.rx_bad,
-            "rx_bad_signature": c.rx_bad_signature,
-            "rx_duplicate": c.rx_duplicate,
-            "rx_stale_position": c.rx_stale_position,
-            "tx_messages": c.tx_messages,
-            "timesync_rtt_ms": None if rtt is None else rtt * 1e3,
-            "clock_rate": link.clock_sync.rate() if link.clock_sync.ready else None,
-        }
-
-    def metrics(self, terminal: dict[str, Any] | None) -> dict[str, Any]:
-        """The result JSON's outcome part, with the first-order game's prediction beside it."""
-        R = self.s.R_m
-        out: dict[str, Any] = {"R": R, "loop": self.stats.summary()}
-        fo = first_order_reference(self.s)
-        out["first_order"] = fo
-        if terminal is None:
-            out.update({"winner": None, "t_final_s": None, "l_d_over_R": None, "l_s_over_R": None})
-            out.setdefault("terminal_event", "aborted")
-            return out
-        event = terminal["event"]
-        pd, pa = terminal["defender_pos_g_m"], terminal["intruder_pos_g_m"]
-        winner = {"breach": "intruder", "capture": "defender", "defender_base": "defender"}.get(event)
-        ld = l_d_over_R(pd, pa) if event == "breach" else None
-        ls = None
-        if winner == "defender":
-            at = terminal if self.s.l_s_event == event else None
-            if self.s.l_s_event == "defender_base" and terminal.get("defender_base"):
-                at = terminal["defender_base"]
-            if at is not None:
-                ls = l_s_over_R(at["defender_pos_g_m"], at["intruder_pos_g_m"], R)
-        out.update(
-            {
-                "winner": winner,
-                "terminal_event": event,
-                "t_final_s": terminal["t_s"],
-                "l_d_over_R": ld,
-                "l_s_over_R": ls,
-                "defender_final_g_m": [float(v) for v in pd],
-                "intruder_final_g_m": [float(v) for v in pa],
-            }
+        return LinkSummary(
+            endpoint=str(link.endpoint),
+            rx_messages=c.rx_messages,
+            rx_bad=c.rx_bad,
+            rx_bad_signature=c.rx_bad_signature,
+            rx_duplicate=c.rx_duplicate,
+            rx_stale_position=c.rx_stale_position,
+            tx_messages=c.tx_messages,
+            timesync_rtt_ms=None if rtt is None else rtt * 1e3,
+            clock_rate=link.clock_sync.rate() if link.clock_sync.ready else None,
         )
-        base = terminal.get("defender_base")
+
+    def _outcome(self, result: GameResult, terminal: TerminalRecord, base: TerminalRecord | None) -> None:
+        """Winner, instant, final positions and the metrics l_d / l_s of a game that reached its end."""
+        R = self.s.R_m
+        event = terminal.event
+        result.terminal_event = event
+        result.winner = winner = winner_of(event)
+        result.t_final_s = terminal.t_s
+        result.defender_final_g_m, result.intruder_final_g_m = terminal_positions(terminal)
+        if event == "breach":
+            result.l_d_over_R = l_d_over_R(terminal.defender_pos_g_m, terminal.intruder_pos_g_m)
+        if winner == "defender":
+            at = (
+                base
+                if self.s.l_s_event == "defender_base"
+                else terminal
+                if self.s.l_s_event == event
+                else None
+            )
+            if at is not None:
+                result.l_s_over_R = l_s_over_R(at.defender_pos_g_m, at.intruder_pos_g_m, R)
         if base is not None:
-            out["defender_base"] = {
-                "t_s": base["t_s"],
-                "defender_g_m": [float(v) for v in base["defender_pos_g_m"]],
-                "intruder_g_m": [float(v) for v in base["intruder_pos_g_m"]],
-            }
-        return out
-
-
-def scenario_dict(s: Scenario) -> dict[str, Any]:
-    """The scenario as plain JSON values."""
-    d = asdict(s)
-    d.pop("extra", None)
-    d["center"] = list(s.center)
-    return d
+            d, a = terminal_positions(base)
+            result.defender_base = BaseRecord(base.t_s, d, a)
 
 
 def first_order_game(s: Scenario, *, record: bool = False) -> PointGameResult:
@@ -1059,13 +1046,7 @@ def first_order_game(s: Scenario, *, record: bool = False) -> PointGameResult:
     )
 
 
-def first_order_reference(s: Scenario) -> dict[str, Any]:
+def first_order_reference(s: Scenario) -> FirstOrder:
     """The same game as point particles under perfect control (the theory the run is compared with)."""
     res = first_order_game(s)
-    return {
-        "winner": res.winner,
-        "terminal_event": res.terminal_event,
-        "t_final_s": res.t_final_s,
-        "l_d_over_R": res.l_d_over_R,
-        "l_s_over_R": res.l_s_over_R,
-    }
+    return FirstOrder(res.winner, res.terminal_event, res.t_final_s, res.l_d_over_R, res.l_s_over_R)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from perimeter_mav.records import GameResult
 from perimeter_mav.telemetry.base import NullRecorder, Recorder, TeeRecorder
 from perimeter_mav.telemetry.factory import RERUN_MODES, RERUN_PIN, make_recorder
 from perimeter_mav.telemetry.viewer import RecorderError, has_display, view_main
@@ -26,7 +27,7 @@ __all__ = [
 ]
 
 
-def record_result(recorder: Recorder, result: dict[str, Any]) -> None:
+def record_result(recorder: Recorder, result: GameResult) -> None:
     """Hand the runner's result to a recorder that records it (the terminal event and final positions).
 
     The runner's ``play()`` does not report the terminal event through ``recorder.event``; call this after

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+from typing import Protocol
+
+from perimeter_mav.records import GameResult, TickRecord
 
 
 class Recorder(Protocol):
@@ -11,8 +13,8 @@ class Recorder(Protocol):
     def scene(self, *, R_m: float, fence_radius_m: float, fence_altitude_m: float) -> None:
         """Static scene, logged once."""
 
-    def tick(self, t_s: float, tick: int, data: dict[str, Any]) -> None:
-        """One cross-feedback tick: states, setpoints, breaching point, payoff, latency."""
+    def tick(self, record: TickRecord) -> None:
+        """One cross-feedback tick: states, setpoints, aim points, latency."""
 
     def event(self, t_s: float, text: str, level: str = "info") -> None:
         """A discrete event (start, terminal event, failsafe, link loss, a vehicle's STATUSTEXT).
@@ -31,7 +33,7 @@ class NullRecorder:
     def scene(self, *, R_m: float, fence_radius_m: float, fence_altitude_m: float) -> None:
         """Nothing."""
 
-    def tick(self, t_s: float, tick: int, data: dict[str, Any]) -> None:
+    def tick(self, record: TickRecord) -> None:
         """Nothing."""
 
     def event(self, t_s: float, text: str, level: str = "info") -> None:
@@ -52,17 +54,17 @@ class TeeRecorder:
         for r in self.recorders:
             r.scene(R_m=R_m, fence_radius_m=fence_radius_m, fence_altitude_m=fence_altitude_m)
 
-    def tick(self, t_s: float, tick: int, data: dict[str, Any]) -> None:
+    def tick(self, record: TickRecord) -> None:
         """To each recorder."""
         for r in self.recorders:
-            r.tick(t_s, tick, data)
+            r.tick(record)
 
     def event(self, t_s: float, text: str, level: str = "info") -> None:
         """To each recorder."""
         for r in self.recorders:
             r.event(t_s, text, level)
 
-    def finish(self, result: dict[str, Any]) -> None:
+    def finish(self, result: GameResult) -> None:
         """To each recorder that takes the result."""
         for r in self.recorders:
             finish = getattr(r, "finish", None)

@@ -1,7 +1,7 @@
 """Cost per tick of the Rerun recorder: ``python -m perimeter_mav.telemetry.bench [--ticks N] [--rrd PATH]``.
 
 Feeds the recorder synthetic ticks shaped exactly like the runner's (both agents moving around the
-hemisphere, every key of ``GameRunner.play()``'s tick dict) into an .rrd file and reports the wall time of
+hemisphere, every field of the runner's :class:`~perimeter_mav.records.TickRecord`) into an .rrd file and reports the wall time of
 ``tick()``: mean, median, p99, max, and the share of a 20 Hz loop's 50 ms period.
 """
 
@@ -17,11 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from perimeter_mav.records import TickRecord
 from perimeter_mav.telemetry.factory import make_recorder
 
 
-def synthetic_tick(k: int, dt_s: float, R_m: float) -> dict[str, Any]:
-    """A tick dict like the runner's: the defender circling on the hemisphere, the intruder closing in."""
+def synthetic_tick(k: int, dt_s: float, R_m: float) -> TickRecord:
+    """A tick like the runner's: the defender circling on the hemisphere, the intruder closing in."""
     t = k * dt_s
     psi_d, phi_d = 0.2 * t, 0.6 + 0.2 * math.sin(0.3 * t)
     pd = R_m * np.array(
@@ -29,21 +30,23 @@ def synthetic_tick(k: int, dt_s: float, R_m: float) -> dict[str, Any]:
     )
     r = max(2.0 * R_m - 0.05 * t, 1.05 * R_m)
     pa = np.array([r * math.cos(0.9 + 0.05 * t), r * math.sin(0.9 + 0.05 * t), 0.0])
-    return {
-        "defender_pos_g_m": pd,
-        "intruder_pos_g_m": pa,
-        "defender_vel_g_mps": np.array([-0.5, 0.6, 0.05]),
-        "intruder_vel_g_mps": np.array([-0.3, -0.7, 0.0]),
-        "defender_quat_wxyz": np.array([math.cos(0.1 * t), 0.0, 0.0, math.sin(0.1 * t)]),
-        "defender_cmd_g_m": pd + 0.1,
-        "intruder_cmd_g_m": pa - 0.1,
-        "aim_defender_g_m": np.array([R_m, 0.0, 0.0]),
-        "aim_intruder_g_m": np.array([0.0, R_m, 0.0]),
-        "latency_us": 400.0 + 50.0 * math.sin(t),
-        "state_age_ms": 2.0,
-        "defender_mode": "GUIDED",
-        "intruder_mode": "GUIDED",
-    }
+    return TickRecord(
+        t_s=t,
+        tick=k + 1,
+        defender_pos_g_m=pd,
+        intruder_pos_g_m=pa,
+        defender_vel_g_mps=np.array([-0.5, 0.6, 0.05]),
+        intruder_vel_g_mps=np.array([-0.3, -0.7, 0.0]),
+        defender_quat_wxyz=np.array([math.cos(0.1 * t), 0.0, 0.0, math.sin(0.1 * t)]),
+        defender_cmd_g_m=pd + 0.1,
+        intruder_cmd_g_m=pa - 0.1,
+        aim_defender_g_m=np.array([R_m, 0.0, 0.0]),
+        aim_intruder_g_m=np.array([0.0, R_m, 0.0]),
+        latency_us=400.0 + 50.0 * math.sin(t),
+        state_age_ms=2.0,
+        defender_mode="GUIDED",
+        intruder_mode="GUIDED",
+    )
 
 
 def bench_recorder(
@@ -60,7 +63,7 @@ def bench_recorder(
     data = [synthetic_tick(k, dt, R) for k in range(ticks)]
     wall0 = time.perf_counter()
     for k in range(ticks):
-        rec.tick(k * dt, k + 1, data[k])
+        rec.tick(data[k])
     wall_ticks = time.perf_counter() - wall0
     t_close = time.perf_counter()
     rec.close()

@@ -48,6 +48,7 @@ except ImportError:  # pragma: no cover - another rerun-sdk layout: fall back to
 from perimeter_mav.game.breaching import solve, warm_up
 from perimeter_mav.game.errors import GameInputError
 from perimeter_mav.game.frames import relative_config
+from perimeter_mav.records import GameResult, TickRecord
 from perimeter_mav.telemetry import geometry as geo
 from perimeter_mav.telemetry.viewer import RerunProcess
 
@@ -541,43 +542,43 @@ class RerunRecorder:
             self._log_event(t_s, text, level)
         self._pending_events.clear()
 
-    def tick(self, t_s: float, tick: int, data: dict[str, Any]) -> None:
+    def tick(self, record: TickRecord) -> None:
         """One tick: one buffer row (states, setpoints, aim points, B from ``solve``); one entity sent."""
         t_start = time.perf_counter()
         if self._n == self._buf.shape[0]:
             self._make_room()
+        t_s, tick = record.t_s, record.tick
         row = self._buf[self._n]
         row[:] = math.nan
         row[0] = t_s
         row[1] = tick
-        pd = np.asarray(data["defender_pos_g_m"], dtype=float)
-        pa = np.asarray(data["intruder_pos_g_m"], dtype=float)
+        pd = np.asarray(record.defender_pos_g_m, dtype=float)
+        pa = np.asarray(record.intruder_pos_g_m, dtype=float)
         row[_SL["pd"]] = pd
         row[_SL["pa"]] = pa
-        row[_SL["vd"]] = _vec(data.get("defender_vel_g_mps"))
-        va = data.get("intruder_vel_g_mps")
+        row[_SL["vd"]] = _vec(record.defender_vel_g_mps)
+        va = record.intruder_vel_g_mps
         row[_SL["va"]] = _vec(va)
-        row[_SL["qd"]] = _vec(data.get("defender_quat_wxyz"), 4)
+        row[_SL["qd"]] = _vec(record.defender_quat_wxyz, 4)
         if va is not None and math.hypot(float(va[0]), float(va[1])) > ROVER_HEADING_MIN_SPEED_MPS:
             self._yaw_a = math.atan2(float(va[1]), float(va[0]))
         row[_IX["yaw_a"]] = self._yaw_a
-        row[_SL["cmd_d"]] = _vec(data.get("defender_cmd_g_m"))
-        row[_SL["cmd_a"]] = _vec(data.get("intruder_cmd_g_m"))
-        row[_SL["aim_d"]] = _vec(data.get("aim_defender_g_m"))
-        row[_SL["aim_a"]] = _vec(data.get("aim_intruder_g_m"))
-        row[_IX["lat_us"]] = data.get("latency_us", math.nan)
-        row[_IX["age_ms"]] = data.get("state_age_ms", math.nan)
+        row[_SL["cmd_d"]] = _vec(record.defender_cmd_g_m)
+        row[_SL["cmd_a"]] = _vec(record.intruder_cmd_g_m)
+        row[_SL["aim_d"]] = _vec(record.aim_defender_g_m)
+        row[_SL["aim_a"]] = _vec(record.aim_intruder_g_m)
+        row[_IX["lat_us"]] = record.latency_us
+        row[_IX["age_ms"]] = record.state_age_ms
         # a tick's own cost is known only after it may have been sent: each row carries the previous one's
         row[_IX["cost_us"]] = self.tick_cost_us[-1] if self.tick_cost_us else math.nan
         if self.R_m is not None:
             self._breaching(row, pd, pa)
         self._n += 1
         self._last_t_s, self._last_tick = t_s, tick
-        for role, key, path in (
-            ("defender", "defender_mode", STATUS_D),
-            ("intruder", "intruder_mode", STATUS_A),
+        for role, mode, path in (
+            ("defender", record.defender_mode, STATUS_D),
+            ("intruder", record.intruder_mode, STATUS_A),
         ):
-            mode = data.get(key)
             if mode is not None and mode != self._modes[role]:
                 self._modes[role] = mode
                 self._at(t_s, tick)
@@ -594,38 +595,38 @@ class RerunRecorder:
         else:
             self._log_event(t_s, text, level)
 
-    def finish(self, result: dict[str, Any]) -> None:
+    def finish(self, result: GameResult) -> None:
         """The runner's result: the terminal event (text and interpolated positions) at its instant."""
         self._flush_all()
         if self._t0_s is None:
             self.scene_missing_flush()
-        t_final = result.get("t_final_s")
+        t_final = result.t_final_s
         t = float(t_final) if t_final is not None else self._last_t_s
-        event = result.get("terminal_event", "unknown")
-        winner = result.get("winner")
+        event = result.terminal_event
         parts = [f"terminal event: {event}"]
-        if winner:
-            parts.append(f"winner {winner}")
+        if result.winner:
+            parts.append(f"winner {result.winner}")
         if t_final is not None:
             parts.append(f"t = {t:.3f} s")
         for key in ("l_d_over_R", "l_s_over_R"):
-            if result.get(key) is not None:
-                parts.append(f"{key} = {result[key]:.4f}")
-        if result.get("error"):
-            parts.append(f"error: {result['error']}")
+            value = getattr(result, key)
+            if value is not None:
+                parts.append(f"{key} = {value:.4f}")
+        if result.error:
+            parts.append(f"error: {result.error}")
         self._at(t, self._last_tick)
         self.rec.log(
             EVENTS,
             rr.TextLog(
-                ", ".join(parts), level=rr.TextLogLevel.ERROR if result.get("error") else rr.TextLogLevel.INFO
+                ", ".join(parts), level=rr.TextLogLevel.ERROR if result.error else rr.TextLogLevel.INFO
             ),
         )
-        for key, path, color in (
-            ("defender_final_g_m", D_TERMINAL, D_COLOR),
-            ("intruder_final_g_m", A_TERMINAL, A_COLOR),
+        for final, path, color in (
+            (result.defender_final_g_m, D_TERMINAL, D_COLOR),
+            (result.intruder_final_g_m, A_TERMINAL, A_COLOR),
         ):
-            if result.get(key) is not None:
-                self.rec.log(path, rr.Points3D([result[key]], colors=[color], radii=[0.2], labels=[event]))
+            if final is not None:
+                self.rec.log(path, rr.Points3D([list(final)], colors=[color], radii=[0.2], labels=[event]))
 
     def scene_missing_flush(self) -> None:
         """Log events that were waiting for ``scene()`` (a game that never started) on raw sim time."""

@@ -19,7 +19,7 @@ import pytest
 
 from perimeter_mav.runner.demo import play_on_links, sim_homes
 from perimeter_mav.runner.processes import sim_pair, start_sim
-from perimeter_mav.runner.scenario import from_mapping
+from perimeter_mav.scenario import from_mapping
 
 pytestmark = pytest.mark.loopback
 REPO = Path(__file__).resolve().parents[2]
@@ -54,7 +54,7 @@ def _game(
         if faults_a:
             proxies.append(fault_proxy(a.port, *faults_a))
             a_url = proxies[-1].url
-        result = play_on_links(s, d_url, a_url, lockstep=lockstep, log=lambda _m: None)
+        result = play_on_links(s, d_url, a_url, lockstep=lockstep, log=lambda _m: None).to_json()
         counters = [p.stop() for p in proxies]
     return result, counters
 
@@ -113,7 +113,7 @@ def test_dead_defender_link_holds_the_intruder_first(fault_proxy):
             d.port, "--blackout-on", f"up:SET_POSITION_TARGET_LOCAL_NED:type_mask={velocity_only}:20:1000"
         )
         t0 = time.monotonic()
-        result = play_on_links(s, proxy.url, a.url, lockstep=False, log=lambda _m: None)
+        result = play_on_links(s, proxy.url, a.url, lockstep=False, log=lambda _m: None).to_json()
         wall = time.monotonic() - t0
         counters = proxy.stop()
     assert result["terminal_event"] == "link_lost", (result.get("error"), counters)

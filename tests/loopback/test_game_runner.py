@@ -25,7 +25,7 @@ import pytest
 from perimeter_mav.link import CommandRefusedError, VehicleLink
 from perimeter_mav.runner.demo import run_sim_game, sim_homes
 from perimeter_mav.runner.processes import sim_pair, start_sim
-from perimeter_mav.runner.scenario import from_mapping, load_scenario
+from perimeter_mav.scenario import from_mapping, load_scenario
 
 pytestmark = pytest.mark.loopback
 REPO = Path(__file__).resolve().parents[2]
@@ -81,7 +81,7 @@ def test_demo_command_ardupilot(tmp_path):
 
 def test_game_px4_flavour_lockstep():
     scenario = from_mapping(SMALL)
-    result = run_sim_game(scenario, lockstep=True, autopilot="px4", log=lambda _m: None)
+    result = run_sim_game(scenario, lockstep=True, autopilot="px4", log=lambda _m: None).to_json()
     assert result.get("error") is None, result.get("error")
     check_against_first_order(result)
     assert any("OFFBOARD" in e["text"] for e in result["events"])
@@ -89,8 +89,8 @@ def test_game_px4_flavour_lockstep():
 
 def test_lockstep_games_are_deterministic():
     scenario = from_mapping(SMALL)
-    a = run_sim_game(scenario, lockstep=True, log=lambda _m: None)
-    b = run_sim_game(scenario, lockstep=True, log=lambda _m: None)
+    a = run_sim_game(scenario, lockstep=True, log=lambda _m: None).to_json()
+    b = run_sim_game(scenario, lockstep=True, log=lambda _m: None).to_json()
     assert a["t_final_s"] == b["t_final_s"]
     assert a["defender_final_g_m"] == b["defender_final_g_m"]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 
 from perimeter_mav.runner.demo import run_sim_game
-from perimeter_mav.runner.scenario import from_mapping
+from perimeter_mav.scenario import from_mapping
 
 pytestmark = pytest.mark.loopback
 
@@ -18,7 +18,7 @@ pytestmark = pytest.mark.loopback
 def test_game_on_jsbsim_matches_native():
     s = from_mapping({"game": {"R_m": 5.0, "r0_over_R": 2.0}, "defender": {"takeoff_altitude_m": 2.0}})
     results = {
-        fdm: run_sim_game(s, lockstep=True, log=lambda _m: None, defender_args=(f"--fdm={fdm}",))
+        fdm: run_sim_game(s, lockstep=True, log=lambda _m: None, defender_args=(f"--fdm={fdm}",)).to_json()
         for fdm in ("native", "jsbsim")
     }
     for fdm, r in results.items():

@@ -16,8 +16,9 @@ import pytest
 
 pytest.importorskip("rerun")
 
+from perimeter_mav.records import GameResult, TickRecord
 from perimeter_mav.runner.demo import run_sim_game
-from perimeter_mav.runner.scenario import load_scenario
+from perimeter_mav.scenario import load_scenario
 from perimeter_mav.telemetry import make_recorder, record_result
 from perimeter_mav.telemetry import rerun_recorder as rrec
 from perimeter_mav.telemetry.rrd_read import read_rrd
@@ -33,23 +34,21 @@ class TeeRecorder:
 
     def __init__(self, inner: Any) -> None:
         self.inner = inner
-        self.ticks: list[tuple[float, int, dict[str, Any]]] = []
+        self.ticks: list[TickRecord] = []
         self.events: list[tuple[float, str]] = []
 
     def scene(self, **kw: float) -> None:
         self.inner.scene(**kw)
 
-    def tick(self, t_s: float, tick: int, data: dict[str, Any]) -> None:
-        self.ticks.append(
-            (t_s, tick, {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in data.items()})
-        )
-        self.inner.tick(t_s, tick, data)
+    def tick(self, record: TickRecord) -> None:
+        self.ticks.append(record)
+        self.inner.tick(record)
 
     def event(self, t_s: float, text: str, level: str = "info") -> None:
         self.events.append((t_s, text))
         self.inner.event(t_s, text)
 
-    def finish(self, result: dict[str, Any]) -> None:
+    def finish(self, result: GameResult) -> None:
         record_result(self.inner, result)
 
     def close(self) -> None:
@@ -65,8 +64,9 @@ def game(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, dict[str, Any],
     )
     tee = TeeRecorder(inner)
     try:
-        result = run_sim_game(s, lockstep=True, recorder=tee, log=lambda _msg: None)
-        record_result(tee, result)
+        played = run_sim_game(s, lockstep=True, recorder=tee, log=lambda _msg: None)
+        record_result(tee, played)
+        result = played.to_json()
     finally:
         tee.close()
     assert result.get("error") is None, result.get("error")
@@ -93,21 +93,21 @@ def test_recording_holds_the_game(game: tuple[str, dict[str, Any], TeeRecorder])
     counts = c.row_counts()
     for entity in tee.inner.per_tick_entities:
         assert counts.get(entity) == n, entity
-        assert [r["tick"] for r in c.entities[entity].rows] == [k for _, k, _ in tee.ticks]
+        assert [r["tick"] for r in c.entities[entity].rows] == [t.tick for t in tee.ticks]
     # positions in the recording equal the positions the runner logged (float32 in Rerun)
     for entity, key in ((rrec.D_BODY, "defender_pos_g_m"), (rrec.A_BODY, "intruder_pos_g_m")):
         got = np.array([r[0] for r in c.entities[entity].column("Transform3D:translation")])
-        np.testing.assert_allclose(got, [d[key] for _, _, d in tee.ticks], atol=1e-5)
+        np.testing.assert_allclose(got, [getattr(t, key) for t in tee.ticks], atol=1e-5)
         times = [r["sim_time"] for r in c.entities[entity].rows]
-        np.testing.assert_allclose(times, [t for t, _, _ in tee.ticks], atol=1e-9)
+        np.testing.assert_allclose(times, [t.t_s for t in tee.ticks], atol=1e-9)
     # ... and the terminal positions equal those of the result JSON
     for entity, key in ((rrec.D_TERMINAL, "defender_final_g_m"), (rrec.A_TERMINAL, "intruder_final_g_m")):
         (row,) = c.entities[entity].rows
         np.testing.assert_allclose(row["Points3D:positions"][0], result[key], atol=1e-5)
         assert row["sim_time"] == pytest.approx(result["t_final_s"], abs=1e-9)
     # the last logged tick is where the vehicles were one tick before the terminal event
-    last = tee.ticks[-1][2]
-    assert np.linalg.norm(np.array(result["intruder_final_g_m"])[:2] - last["intruder_pos_g_m"][:2]) < 0.2
+    last = tee.ticks[-1]
+    assert np.linalg.norm(np.array(result["intruder_final_g_m"])[:2] - last.intruder_pos_g_m[:2]) < 0.2
     # events: the runner's and the terminal one
     texts = [r["TextLog:text"][0] for r in c.entities[rrec.EVENTS].rows]
     assert any(t.endswith("] game start") for t in texts)

@@ -7,6 +7,7 @@ the group is gone afterwards.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import selectors
 import signal
@@ -36,7 +37,7 @@ def _feed(rec: object, n: int = 45) -> None:
     rec.event(0.0, "game start")  # type: ignore[attr-defined]
     rec.scene(R_m=10.0, fence_radius_m=45.0, fence_altitude_m=15.0)  # type: ignore[attr-defined]
     for k in range(n):
-        rec.tick(0.05 * (k + 1), k + 1, synthetic_tick(k, 0.05, 10.0))  # type: ignore[attr-defined]
+        rec.tick(dataclasses.replace(synthetic_tick(k, 0.05, 10.0), t_s=0.05 * (k + 1)))  # type: ignore[attr-defined]
 
 
 def _group_gone(pgid: int, timeout_s: float = 5.0) -> bool:
@@ -174,6 +175,7 @@ def test_ctrl_c_mid_game_leaves_a_complete_file(tmp_path: Path) -> None:
     """A process killed by Ctrl-C without closing its recorder: the atexit hook flushes every tick."""
     path = tmp_path / "interrupted.rrd"
     code = f"""
+import dataclasses
 import sys
 from perimeter_mav.telemetry import make_recorder
 from perimeter_mav.telemetry.bench import synthetic_tick
@@ -183,7 +185,7 @@ rec.scene(R_m=10.0, fence_radius_m=45.0, fence_altitude_m=15.0)
 k = 0
 while True:
     k += 1
-    rec.tick(0.05 * k, k, synthetic_tick(k, 0.05, 10.0))
+    rec.tick(dataclasses.replace(synthetic_tick(k, 0.05, 10.0), t_s=0.05 * k, tick=k))
     if k == 37:
         print("37", flush=True)
     if k == 5000:

@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from perimeter_mav.runner.demo import play_on_links, sim_homes
 from perimeter_mav.runner.processes import sim_pair
-from perimeter_mav.runner.scenario import from_mapping
+from perimeter_mav.scenario import from_mapping
 
 pytestmark = pytest.mark.loopback
 REPO = Path(__file__).resolve().parents[2]
@@ -181,7 +181,7 @@ def test_runner_waits_for_a_booting_autopilot_then_plays(tmp_path):
         _sim_args("intruder", a_home, "--lockstep", "--ready-after", "4"),
     ) as (d, a):
         lines: list[str] = []
-        result = play_on_links(s, d.url, a.url, lockstep=True, log=lines.append)
+        result = play_on_links(s, d.url, a.url, lockstep=True, log=lines.append).to_json()
     assert result.get("error") is None, result.get("error")
     assert result["winner"] == "intruder"
     waiting = [ln for ln in lines if "waiting for the autopilot to be ready" in ln]
@@ -197,7 +197,7 @@ def test_not_ready_in_time_says_why_in_the_autopilots_words(tmp_path):
         _sim_args("defender", d_home, "--lockstep", "--ready-after", "1000"),
         _sim_args("intruder", a_home, "--lockstep"),
     ) as (d, a):
-        result = play_on_links(s, d.url, a.url, lockstep=True, log=lambda _m: None)
+        result = play_on_links(s, d.url, a.url, lockstep=True, log=lambda _m: None).to_json()
     assert result["terminal_event"] == "aborted"
     assert "not ready to arm after 40 s" in result["error"]
     assert "defender" in result["error"] and "PreArm: EKF3 still initialising" in result["error"]
@@ -245,7 +245,7 @@ def test_gcs_failsafe_parameters_are_restored_after_the_game(tmp_path):
     with sim_pair(
         _sim_args("defender", d_home, "--lockstep"), _sim_args("intruder", a_home, "--lockstep")
     ) as (d, a):
-        result = play_on_links(s, d.url, a.url, lockstep=True, log=lambda _m: None)
+        result = play_on_links(s, d.url, a.url, lockstep=True, log=lambda _m: None).to_json()
         assert result.get("error") is None, result.get("error")
         texts = [e["text"] for e in result["events"]]
         assert any("FS_GCS_ENABLE=5" in t for t in texts) and any("FS_ACTION=2" in t for t in texts)

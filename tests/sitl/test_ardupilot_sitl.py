@@ -21,8 +21,8 @@ import pytest
 from perimeter_mav.link import VehicleLink
 from perimeter_mav.mavwire import mavlink2 as M
 from perimeter_mav.runner.demo import home_arg, play_on_links, start_homes
-from perimeter_mav.runner.scenario import load_scenario
 from perimeter_mav.runner.sitl import free_instance, free_udp_port, start_ardupilot
+from perimeter_mav.scenario import load_scenario
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 REPO = Path(__file__).resolve().parents[2]
@@ -71,7 +71,7 @@ def _check(result: dict) -> None:
 @pytest.mark.parametrize("speedup", [1.0, 5.0])
 def test_demo_scenario_on_ardupilot_sitl(ardupilot_build, sitl_procs, speedup):
     s, d, a = _start_pair(ardupilot_build, sitl_procs, speedup)
-    result = play_on_links(s, d.url, a.url, lockstep=False, log=lambda _m: None)
+    result = play_on_links(s, d.url, a.url, lockstep=False, log=lambda _m: None).to_json()
     _check(result)
     # the loop followed the vehicles' clock: game time over wall time is the speed-up
     assert result["loop"]["realtime_factor"] == pytest.approx(speedup, rel=0.15)
@@ -139,7 +139,9 @@ def test_lost_takeoff_ack_on_ardupilot_sitl(ardupilot_build, sitl_procs, fault_p
         runner_port, "--listen", f"127.0.0.1:{sitl_port}", "--drop", "up:COMMAND_ACK:command=22:1"
     )
     s, _, a = _start_pair(ardupilot_build, sitl_procs, 5.0, serial0_port=sitl_port)
-    result = play_on_links(s, f"udpin:127.0.0.1:{runner_port}", a.url, lockstep=False, log=lambda _m: None)
+    result = play_on_links(
+        s, f"udpin:127.0.0.1:{runner_port}", a.url, lockstep=False, log=lambda _m: None
+    ).to_json()
     counters = proxy.stop()
     assert counters["up"]["targeted"] == 1
     _check(result)

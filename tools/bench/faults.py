@@ -23,7 +23,7 @@ sys.path.insert(0, str(REPO))
 
 from perimeter_mav.runner.demo import play_on_links, sim_homes  # noqa: E402
 from perimeter_mav.runner.processes import sim_pair  # noqa: E402
-from perimeter_mav.runner.scenario import from_mapping  # noqa: E402
+from perimeter_mav.scenario import from_mapping  # noqa: E402
 
 SMALL = {"game": {"R_m": 3.0, "r0_over_R": 2.0}, "defender": {"takeoff_altitude_m": 2.0}}
 OUTCOME = ("winner", "terminal_event", "t_final_s", "l_d_over_R", "defender_final_g_m", "intruder_final_g_m")
@@ -67,7 +67,7 @@ def game(faults_d: list[str] | None, faults_a: list[str] | None, *, lockstep: bo
             p, a_url = _proxy(a.port, faults_a)
             procs.append(p)
         try:
-            return play_on_links(s, d_url, a_url, lockstep=lockstep, log=lambda _m: None)
+            return play_on_links(s, d_url, a_url, lockstep=lockstep, log=lambda _m: None).to_json()
         finally:
             for p in procs:
                 p.terminate()

@@ -21,7 +21,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from perimeter_mav.runner.demo import run_sim_game
-from perimeter_mav.runner.scenario import from_mapping
+from perimeter_mav.scenario import from_mapping
 
 WARMUP_GAMES = 3
 
@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     outcomes = set()
     t0 = time.monotonic()
     for k in range(args.games):
-        res = run_sim_game(s, lockstep=True, log=lambda _m: None)
+        res = run_sim_game(s, lockstep=True, log=lambda _m: None).to_json()
         if res.get("error"):
             raise SystemExit(f"game {k}: {res['error']}")
         outcomes.add((res["terminal_event"], res["t_final_s"], res["l_d_over_R"]))

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from perimeter_mav.geo import GeoOrigin
 from perimeter_mav.link import EndpointError, GameFrameMap, parse_endpoint
-from perimeter_mav.runner.scenario import ScenarioError, from_mapping, load_scenario
+from perimeter_mav.scenario import ScenarioError, from_mapping, load_scenario
 
 REPO = Path(__file__).resolve().parents[3]
 

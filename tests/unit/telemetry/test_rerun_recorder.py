@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -12,6 +13,7 @@ pytest.importorskip("rerun")
 
 from perimeter_mav.game.breaching import solve
 from perimeter_mav.game.frames import relative_config
+from perimeter_mav.records import FirstOrder, GameResult
 from perimeter_mav.telemetry import make_recorder, record_result
 from perimeter_mav.telemetry import rerun_recorder as rrec
 from perimeter_mav.telemetry.bench import bench_recorder, synthetic_tick
@@ -32,25 +34,27 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, list[dict],
     rec.scene(R_m=R, fence_radius_m=45.0, fence_altitude_m=15.0)
     ticks = []
     for k in range(N):
-        d = synthetic_tick(k, DT, R)
-        if k == 5:
-            d["aim_defender_g_m"] = None  # no aim this tick: an empty row, not a stale point
-            d["defender_quat_wxyz"] = None
+        d = dataclasses.replace(synthetic_tick(k, DT, R), t_s=k * DT + DT)
+        if k == 5:  # no aim this tick: an empty row, not a stale point
+            d = dataclasses.replace(d, aim_defender_g_m=None, defender_quat_wxyz=None)
         if k == 30:
-            d["defender_mode"] = "BRAKE"
+            d = dataclasses.replace(d, defender_mode="BRAKE")
         ticks.append(d)
-        rec.tick(k * DT + DT, k + 1, d)
+        rec.tick(d)
     rec.event(T0_SIM_S + 1.0, "intruder: link lost", "error")
     record_result(
         rec,
-        {
-            "terminal_event": "breach",
-            "winner": "intruder",
-            "t_final_s": N * DT + 0.01,
-            "l_d_over_R": 0.25,
-            "defender_final_g_m": [1.0, 2.0, 3.0],
-            "intruder_final_g_m": [4.0, 5.0, 0.0],
-        },
+        GameResult(
+            R=R,
+            terminal_event="breach",
+            first_order=FirstOrder("intruder", "breach", 1.0, 0.25, None),
+            scenario={},
+            winner="intruder",
+            t_final_s=N * DT + 0.01,
+            l_d_over_R=0.25,
+            defender_final_g_m=(1.0, 2.0, 3.0),
+            intruder_final_g_m=(4.0, 5.0, 0.0),
+        ),
     )
     rec.close()
     rec.close()  # idempotent
@@ -90,15 +94,15 @@ def test_one_row_per_tick_with_the_ticks_values(recorded: tuple[str, list[dict],
         assert 1 <= counts[entity] < N
     d_tr = np.array([r[0] for r in c.entities[rrec.D_BODY].column("Transform3D:translation")])
     a_tr = np.array([r[0] for r in c.entities[rrec.A_BODY].column("Transform3D:translation")])
-    np.testing.assert_allclose(d_tr, [t["defender_pos_g_m"] for t in ticks], atol=1e-5)  # float32 in Rerun
-    np.testing.assert_allclose(a_tr, [t["intruder_pos_g_m"] for t in ticks], atol=1e-5)
+    np.testing.assert_allclose(d_tr, [t.defender_pos_g_m for t in ticks], atol=1e-5)  # float32 in Rerun
+    np.testing.assert_allclose(a_tr, [t.intruder_pos_g_m for t in ticks], atol=1e-5)
     aims = c.entities[rrec.D_AIM].column("Points3D:positions")
     assert aims[5] == [] and len(aims[6]) == 1
     q5 = c.entities[rrec.D_BODY].column("Transform3D:quaternion")[5][0]
     np.testing.assert_allclose(q5, [0, 0, 0, 1], atol=1e-7)
     # payoff and B from solve() on the tick's positions
     k = 20
-    cfg = relative_config(ticks[k]["defender_pos_g_m"], ticks[k]["intruder_pos_g_m"])
+    cfg = relative_config(ticks[k].defender_pos_g_m, ticks[k].intruder_pos_g_m)
     sol = solve(cfg.psi_rad, cfg.phi_rad, cfg.r_m, R, 1.0, 0.8)
     assert c.entities[rrec.P_PAYOFF].column("Scalars:scalars")[k] == pytest.approx([sol.payoff_s])
     tau = c.entities[rrec.P_TIMES].column("Scalars:scalars")[k]
@@ -111,7 +115,7 @@ def test_one_row_per_tick_with_the_ticks_values(recorded: tuple[str, list[dict],
     np.testing.assert_allclose(arc[-1], b, atol=1e-4)
     speeds = c.entities[rrec.P_SPEED].column("Scalars:scalars")[k]
     assert speeds == pytest.approx(
-        [np.linalg.norm(ticks[k]["defender_vel_g_mps"]), np.linalg.norm(ticks[k]["intruder_vel_g_mps"])]
+        [np.linalg.norm(ticks[k].defender_vel_g_mps), np.linalg.norm(ticks[k].intruder_vel_g_mps)]
     )
 
 
@@ -139,7 +143,7 @@ def test_long_runs_keep_the_buffer_bounded(tmp_path: Path) -> None:
     rec.trail_window_ticks = 50  # type: ignore[attr-defined]
     rec.scene(R_m=R, fence_radius_m=45.0, fence_altitude_m=15.0)
     for k in range(1200):
-        rec.tick(k * DT, k + 1, synthetic_tick(k, DT, R))
+        rec.tick(synthetic_tick(k, DT, R))
     assert rec._buf.shape[0] <= 1024  # type: ignore[attr-defined]
     rec.close()
     c = read_rrd(path)
@@ -163,7 +167,7 @@ def test_public_send_path_records_the_same(tmp_path: Path) -> None:
         rec.fast_send = fast  # type: ignore[attr-defined]
         rec.scene(R_m=R, fence_radius_m=45.0, fence_altitude_m=15.0)
         for k in range(25):
-            rec.tick(k * DT, k + 1, synthetic_tick(k, DT, R))
+            rec.tick(synthetic_tick(k, DT, R))
         rec.close()
         c = read_rrd(path)
         rows[fast] = {e: c.entities[e].rows for e in rec.per_tick_entities + rec.throttled_entities}  # type: ignore[attr-defined]

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -74,6 +74,13 @@ class Scenario:
     def dt_s(self) -> float:
         """Loop period."""
         return 1.0 / self.loop_rate_hz
+
+    def to_json(self) -> dict[str, Any]:
+        """The scenario as plain JSON values (field names as keys)."""
+        d = asdict(self)
+        d.pop("extra", None)
+        d["center"] = list(self.center)
+        return d
 
 
 # TOML layout: table -> key -> field name
