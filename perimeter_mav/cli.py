@@ -77,45 +77,47 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    """``perimeter-mav bench NAME``: every benchmark lives in ``mission.bench`` (see its docstring)."""
+    import importlib
+
+    if "--json" in args.extra:
+        args.extra.remove("--json")
+        args.json = True
+    if args.what in ("soak", "faults"):  # their own options follow the name
+        module = importlib.import_module(f"mission.bench.{args.what}")
+        return int(module.main([*args.extra, *(["--json"] if args.json else [])]))
+    if args.extra:
+        raise CliError(f"perimeter-mav bench {args.what}: unexpected arguments {' '.join(args.extra)}")
+    module = importlib.import_module(f"mission.bench.{_BENCH_MODULES[args.what]}")
+    result = module.run()
+    if args.json:
+        print(json.dumps(result))
+        return 0
     if args.what == "solver":
-        from perimeter_mav.bench.solver import run
+        print(f"scalar solve: {result['scalar_solve_us']:.2f} us median per configuration")
+        print(
+            f"vectorised solve: {result['vector_solve_ns']:.1f} ns per configuration "
+            f"(median of 5 runs over {int(result['vector_configs'])} random configurations)"
+        )
+    elif args.what == "loop":
+        print(
+            f"decision latency: median {result['decision_latency_us_median']:.0f} us, "
+            f"p99 {result['decision_latency_us_p99']:.0f} us (newer state in -> setpoints out)"
+        )
+        print(f"game in lockstep: {result['game_realtime_factor']:.1f}x real time (median of 3 demo games)")
+    else:
+        for key, value in result.items():
+            print(f"{key}: {value:.4g}" if isinstance(value, float) else f"{key}: {value}")
+    return 0
 
-        result = run()
-        if args.json:
-            print(json.dumps(result))
-        else:
-            print(f"scalar solve: {result['scalar_solve_us']:.2f} us median per configuration")
-            print(
-                f"vectorised solve: {result['vector_solve_ns']:.1f} ns per configuration "
-                f"(median of 5 runs over {int(result['vector_configs'])} random configurations)"
-            )
-        return 0
-    if args.what == "loop":
-        from perimeter_mav.bench.loop import run as run_loop
 
-        result = run_loop()
-        if args.json:
-            print(json.dumps(result))
-        else:
-            print(
-                f"decision latency: median {result['decision_latency_us_median']:.0f} us, "
-                f"p99 {result['decision_latency_us_p99']:.0f} us (newer state in -> setpoints out)"
-            )
-            print(
-                f"game in lockstep: {result['game_realtime_factor']:.1f}x real time (median of 3 demo games)"
-            )
-        return 0
-    if args.what == "sim":
-        from perimeter_mav.bench.sim import run as run_sim
-
-        result = run_sim()
-        if args.json:
-            print(json.dumps(result))
-        else:
-            for key, value in result.items():
-                print(f"{key}: {value:.1f}")
-        return 0
-    raise CliError(f"perimeter-mav bench: unknown benchmark {args.what!r}")
+_BENCH_MODULES = {
+    "solver": "solver",
+    "physics": "physics",
+    "sim": "vehicle",
+    "loop": "loop",
+    "recorder": "recorder",
+}
 
 
 def _summary_lines(result: GameResult) -> list[str]:
@@ -436,9 +438,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     build_experiment_parser(sub)
 
-    bench = sub.add_parser("bench", help="benchmarks", allow_abbrev=False)
-    bench.add_argument("what", choices=["solver", "sim", "loop"], help="what to measure")
+    bench = sub.add_parser(
+        "bench",
+        help="benchmarks (mission/bench: solver, physics, sim, loop, recorder, soak, faults)",
+        allow_abbrev=False,
+    )
+    bench.add_argument("what", choices=[*_BENCH_MODULES, "soak", "faults"], help="what to measure")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
+    bench.add_argument(
+        "extra", nargs=argparse.REMAINDER, help="soak / faults: their own options (see --help of each)"
+    )
     bench.set_defaults(func=_cmd_bench)
     return parser
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import selectors
 import signal
 import socket
 import subprocess
@@ -18,6 +17,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from perimeter_mav.runner.processes import SimProcess
+from perimeter_mav.runner.processes import start_sim as launch_sim
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -51,56 +53,6 @@ def stop_process_group(proc: subprocess.Popen, timeout_s: float = 5.0) -> int | 
         return None
 
 
-class SimProcess:
-    """A running ``python -m sim`` (the perimeter-sim entry point) on a free loopback port."""
-
-    def __init__(self, *args: str, port: int | None = None, ready_timeout_s: float = 60.0):
-        self.port = port if port is not None else free_udp_port()
-        self.args = ["--port", str(self.port), *args]
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sim", *self.args, "--exit-on-eof"],
-            cwd=REPO,
-            env=env,
-            stdin=subprocess.PIPE,  # held by pytest only: if pytest dies, the vehicle exits by itself
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            start_new_session=True,
-        )
-        self.ready_line = self._read_ready(ready_timeout_s)
-
-    def _read_ready(self, timeout_s: float) -> str:
-        sel = selectors.DefaultSelector()
-        assert self.proc.stdout is not None
-        sel.register(self.proc.stdout, selectors.EVENT_READ)
-        deadline = time.monotonic() + timeout_s
-        try:
-            while time.monotonic() < deadline:
-                if sel.select(0.2):
-                    line = self.proc.stdout.readline()
-                    if line.startswith("perimeter-sim ready:"):
-                        return line.strip()
-                    if not line and self.proc.poll() is not None:
-                        break
-        finally:
-            sel.close()
-        err = self.proc.stderr.read() if self.proc.poll() is not None and self.proc.stderr else ""
-        stop_process_group(self.proc)
-        raise RuntimeError(f"perimeter-sim {self.args} not ready: rc={self.proc.returncode} {err.strip()}")
-
-    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 5.0) -> int | None:
-        """Send ``sig`` to the process, wait for it; SIGKILL the group if it hangs."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                return self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                pass
-        return stop_process_group(self.proc)
-
-
 @pytest.fixture
 def udp_port() -> int:
     """A free UDP port on 127.0.0.1."""
@@ -109,11 +61,15 @@ def udp_port() -> int:
 
 @pytest.fixture
 def start_sim() -> Iterator:
-    """Factory: ``start_sim("--autopilot", "px4", ...)`` -> SimProcess; all are stopped at teardown."""
+    """Factory: ``start_sim("--autopilot", "px4", ...)`` -> SimProcess on a free port; all stopped at teardown.
+
+    The project's own launcher (``perimeter_mav.runner.processes.start_sim``): own process group, a stdin
+    pipe that ends the vehicle with pytest, the port read from the ready line.
+    """
     procs: list[SimProcess] = []
 
-    def _start(*args: str, port: int | None = None) -> SimProcess:
-        sp = SimProcess(*args, port=port)
+    def _start(*args: str, port: int = 0) -> SimProcess:
+        sp = launch_sim("test-vehicle", args, port=port)
         procs.append(sp)
         return sp
 
@@ -121,11 +77,7 @@ def start_sim() -> Iterator:
         yield _start
     finally:
         for sp in procs:
-            stop_process_group(sp.proc)
-            for stream in (sp.proc.stdin, sp.proc.stdout, sp.proc.stderr):
-                if stream is not None:
-                    with contextlib.suppress(OSError):
-                        stream.close()
+            sp.stop()
 
 
 class LockstepLink:
@@ -216,13 +168,14 @@ def lockstep_link() -> Iterator:
 
 
 class FaultProxy:
-    """``tools/faultproxy.py`` as a process between a client and ``target_port`` (see that file)."""
+    """``perimeter_mav.link.faultproxy`` as a process between a client and ``target_port`` (see that file)."""
 
     def __init__(self, target_port: int, *args: str):
         self.proc = subprocess.Popen(
             [
                 sys.executable,
-                str(REPO / "tools" / "faultproxy.py"),
+                "-m",
+                "perimeter_mav.link.faultproxy",
                 "--target",
                 f"127.0.0.1:{target_port}",
                 "--exit-on-eof",

@@ -1,9 +1,8 @@
 """One full-stack game for the experiments: two ``perimeter-sim`` processes, lockstep, seeded variation.
 
-This mirrors :func:`perimeter_mav.runner.demo.run_sim_game` but gives each vehicle its own extra
-arguments (the defender's airframe and autopilot parameters must not reach the rover) and wraps the links
-so that the positions the runner observes carry seeded sensor noise (the link's ``sensor`` hook). Nothing in ``sim/`` or the runner is
-changed.
+One game is :func:`perimeter_mav.runner.demo.run_sim_game` with the run's variation: the defender's own
+extra arguments (its airframe and autopilot parameters must not reach the rover) and seeded sensor noise on
+the positions the runner observes (the links' ``sensor`` hook).
 
 What varies per trial (``Variation``; all of it is off for trial-free runs and for the ``point`` model):
 
@@ -32,11 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from perimeter_mav.link.vehicle_link import LocalState, VehicleLink
+from perimeter_mav.link.vehicle_link import LocalState
 from perimeter_mav.records import GameResult, TickRecord
-from perimeter_mav.runner.demo import sim_homes
-from perimeter_mav.runner.game_runner import GameRunner
-from perimeter_mav.runner.processes import sim_pair
+from perimeter_mav.runner.demo import run_sim_game
 from perimeter_mav.scenario import Scenario, validate
 
 # Start-procedure speed limits of the defender (ArduPilot names, cm/s). They only bind while the defender
@@ -208,7 +205,6 @@ def run_sim_varied(
     wind: str = "",
 ) -> GameResult:
     """Play ``s`` (already varied by :func:`apply_variation`) on two lockstep sims; returns the result."""
-    d_home, a_home = sim_homes(s)
     with tempfile.TemporaryDirectory(prefix="perimeter-exp-") as tmp:
         airframe = perturbed_airframe(v, Path(tmp))
         d_extra: list[str] = [f"--seed={v.seed}"]
@@ -221,33 +217,18 @@ def run_sim_varied(
             d_extra.append(f"--fdm={fdm}")  # the rover has one model only
         wind_args = [f"--wind={wind}"] if wind else []
         d_extra.extend(wind_args)
-        common = ["--autopilot", "ardupilot", "--lockstep"]
-        d_args = [
-            "--vehicle",
-            "quad",
-            "--instance",
-            "0",
-            "--sysid",
-            "1",
-            f"--home={d_home}",
-            *common,
-            *d_extra,
-        ]
-        a_args = ["--vehicle", "rover", "--instance", "1", "--sysid", "2", f"--home={a_home}", *common]
-        a_args.append(f"--seed={v.seed}")
-        a_args.extend(wind_args)
-        with sim_pair(d_args, a_args) as (dp, ap):
-            d = VehicleLink(dp.url, name="defender", sensor=noisy_sensor(v.noise_sigma_m, 2 * v.seed + 1))
-            try:
-                a = VehicleLink(ap.url, name="intruder", sensor=noisy_sensor(v.noise_sigma_m, 2 * v.seed + 2))
-            except BaseException:
-                d.close()
-                raise
-            try:
-                runner = GameRunner(s, d, a, lockstep=True, recorder=recorder, log=log)
-                result = runner.run()
-            finally:
-                d.close()
-                a.close()
+        result = run_sim_game(
+            s,
+            lockstep=True,
+            autopilot="ardupilot",
+            recorder=recorder,
+            log=log,
+            defender_args=tuple(d_extra),
+            intruder_args=(f"--seed={v.seed}", *wind_args),
+            sensors=(
+                noisy_sensor(v.noise_sigma_m, 2 * v.seed + 1),
+                noisy_sensor(v.noise_sigma_m, 2 * v.seed + 2),
+            ),
+        )
     result.sim_args = {"defender": d_extra, "intruder": [f"--seed={v.seed}", *wind_args]}
     return result

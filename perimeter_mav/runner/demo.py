@@ -11,12 +11,14 @@ from pathlib import Path
 import numpy as np
 
 from perimeter_mav.geo import GeoOrigin
-from perimeter_mav.link.vehicle_link import VehicleLink
+from perimeter_mav.link.vehicle_link import LocalState, VehicleLink
 from perimeter_mav.records import GameResult
 from perimeter_mav.runner.game_runner import GameRunner
 from perimeter_mav.runner.processes import sim_pair
 from perimeter_mav.scenario import Scenario
 from perimeter_mav.telemetry.base import Recorder
+
+Sensor = Callable[[LocalState], LocalState]
 
 
 def write_result(path: str | Path, result: GameResult) -> None:
@@ -65,11 +67,16 @@ def play_on_links(
     warn: Callable[[str], None] | None = None,
     center: tuple[float, float, float] | None = None,
     signing_key: str | None = None,
+    sensors: tuple[Sensor | None, Sensor | None] = (None, None),
 ) -> GameResult:
-    """Connect to two vehicles and play the scenario; always returns a result."""
-    d = VehicleLink(defender_url, name="defender", signing_key=signing_key)
+    """Connect to two vehicles and play the scenario; always returns a result.
+
+    ``sensors``: the defender's and the intruder's sensor model (``VehicleLink(sensor=...)``), e.g. the
+    experiments' seeded position noise.
+    """
+    d = VehicleLink(defender_url, name="defender", signing_key=signing_key, sensor=sensors[0])
     try:
-        a = VehicleLink(intruder_url, name="intruder", signing_key=signing_key)
+        a = VehicleLink(intruder_url, name="intruder", signing_key=signing_key, sensor=sensors[1])
     except BaseException:
         d.close()
         raise
@@ -96,6 +103,7 @@ def run_sim_game(
     extra_sim_args: tuple[str, ...] = (),
     defender_args: tuple[str, ...] = (),
     intruder_args: tuple[str, ...] = (),
+    sensors: tuple[Sensor | None, Sensor | None] = (None, None),
 ) -> GameResult:
     """Start two perimeter-sim processes, play the scenario on them, stop them.
 
@@ -137,7 +145,9 @@ def run_sim_game(
         log(
             f"vehicles up: defender {dp.url}, intruder {ap.url} ({'lockstep' if lockstep else f'x{speedup:g}'})"
         )
-        result = play_on_links(s, dp.url, ap.url, lockstep=lockstep, recorder=recorder, log=log, warn=warn)
+        result = play_on_links(
+            s, dp.url, ap.url, lockstep=lockstep, recorder=recorder, log=log, warn=warn, sensors=sensors
+        )
         result.autopilot = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
         result.vehicles = {"defender": dp.ready_line, "intruder": ap.ready_line}
         return result

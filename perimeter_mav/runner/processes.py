@@ -18,7 +18,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 _READY = re.compile(r"perimeter-sim ready: .* udp=(?P<host>[\d.]+):(?P<port>\d+)")
 
@@ -33,23 +33,27 @@ class VehicleProcess:
 
     name: str
     proc: subprocess.Popen[str]
+    exit_stderr: str = field(default="", kw_only=True)  # what it printed on stderr, read when stopped
 
     @property
     def url(self) -> str:
         """The MAVLink endpoint a client uses."""
         raise NotImplementedError
 
-    def stop(self, timeout_s: float = 5.0) -> int | None:
-        """SIGTERM the process group, SIGKILL after ``timeout_s``; returns the exit code."""
+    def stop(self, timeout_s: float = 5.0, sig: int = signal.SIGTERM) -> int | None:
+        """``sig`` (SIGTERM) to the process group, SIGKILL after ``timeout_s``; returns the exit code."""
         if self.proc.poll() is None:
             with contextlib.suppress(ProcessLookupError):
-                os.killpg(self.proc.pid, signal.SIGTERM)
+                os.killpg(self.proc.pid, sig)
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
                 with contextlib.suppress(ProcessLookupError):
                     os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(timeout_s)
+        if self.proc.stderr is not None and not self.proc.stderr.closed:
+            with contextlib.suppress(OSError, ValueError):
+                self.exit_stderr = self.proc.stderr.read()
         for stream in (self.proc.stdin, self.proc.stdout, self.proc.stderr):
             if stream is not None:
                 with contextlib.suppress(OSError):
@@ -71,9 +75,9 @@ class SimProcess(VehicleProcess):
         return f"udpout:{self.host}:{self.port}"
 
 
-def start_sim(name: str, args: Sequence[str], *, timeout_s: float = 60.0) -> SimProcess:
-    """Start ``perimeter-sim ARGS --port 0`` and wait for its ready line."""
-    cmd = [sys.executable, "-m", "sim", *args, "--port", "0", "--exit-on-eof"]
+def start_sim(name: str, args: Sequence[str], *, port: int = 0, timeout_s: float = 60.0) -> SimProcess:
+    """Start ``perimeter-sim ARGS --port PORT`` (0: any free port) and wait for its ready line."""
+    cmd = [sys.executable, "-m", "sim", *args, "--port", str(port), "--exit-on-eof"]
     proc = subprocess.Popen(
         cmd,
         stdin=subprocess.PIPE,

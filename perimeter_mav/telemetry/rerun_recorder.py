@@ -14,7 +14,7 @@ a live viewer sees the data up to ``flush_period_s`` late. The trails, the only 
 are re-sent every ``trail_period_s`` (default 2 s; throttled, decimated to ``trail_max_points``). The
 runner calls ``tick()`` after the tick's setpoints have gone out, so the flush never delays a decision.
 ``close()`` sends everything left and flushes the sinks. Measure with ``python -m
-perimeter_mav.telemetry.bench``.
+mission.bench.recorder`` (``perimeter-mav bench recorder``).
 
 Timelines: ``sim_time`` (a duration, seconds of game time: 0 at the game's start, as the runner's ``t_s``
 of ``tick``) and ``tick`` (the runner's tick counter). The runner stamps events with the vehicles' sim

@@ -1,4 +1,4 @@
-"""Games over bad links: a fault-injecting proxy (tools/faultproxy.py) between the runner and each vehicle.
+"""Games over bad links: a fault-injecting proxy (python -m perimeter_mav.link.faultproxy) between the runner and each vehicle.
 
 Lockstep must be exactly once: with loss, duplication, reordering and corruption the result is the same
 bit for bit as without. Realtime must ride out 20 % loss. Lost ACKs are judged by the vehicle's state. The

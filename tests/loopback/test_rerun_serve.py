@@ -22,9 +22,9 @@ import pytest
 
 pytest.importorskip("rerun")
 
+from mission.bench.recorder import synthetic_tick
 from perimeter_mav.telemetry import RecorderError, make_recorder, view_main
 from perimeter_mav.telemetry import rerun_recorder as rrec
-from perimeter_mav.telemetry.bench import synthetic_tick
 from perimeter_mav.telemetry.rrd_read import read_rrd
 from perimeter_mav.telemetry.viewer import free_port, grpc_url, start_rerun, wait_for_port
 
@@ -178,7 +178,7 @@ def test_ctrl_c_mid_game_leaves_a_complete_file(tmp_path: Path) -> None:
 import dataclasses
 import sys
 from perimeter_mav.telemetry import make_recorder
-from perimeter_mav.telemetry.bench import synthetic_tick
+from mission.bench.recorder import synthetic_tick
 rec = make_recorder(rrd_path={str(path)!r}, rerun=None, rerun_url=None)
 rec.event(0.0, "game start")
 rec.scene(R_m=10.0, fence_radius_m=45.0, fence_altitude_m=15.0)

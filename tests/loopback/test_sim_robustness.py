@@ -88,8 +88,8 @@ def test_key_from_hex():
 def test_clean_exit_on_signal(start_sim, sig):
     sp = start_sim("--autopilot", "px4", "--vehicle", "rover")
     assert sp.ready_line.startswith("perimeter-sim ready: rover px4 sysid=1 udp=127.0.0.1:")
-    assert sp.stop(sig) == 0
-    assert "Traceback" not in sp.proc.stderr.read()
+    assert sp.stop(sig=sig) == 0
+    assert "Traceback" not in sp.exit_stderr
 
 
 @pytest.mark.parametrize(

@@ -86,6 +86,6 @@ def test_reference_is_shared_controller_state():
 
 
 def test_bench_function_runs():
-    from sim.jsbsim.bench import jsbsim_realtime_factor
+    from mission.bench.physics import jsbsim_realtime_factor
 
     assert jsbsim_realtime_factor(1.0) > 2.0  # ~60-80x on the project VM; a loose floor for shared CI

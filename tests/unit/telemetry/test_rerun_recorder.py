@@ -11,12 +11,12 @@ import pytest
 
 pytest.importorskip("rerun")
 
+from mission.bench.recorder import bench_recorder, synthetic_tick
 from perimeter_mav.game.breaching import solve
 from perimeter_mav.game.frames import relative_config
 from perimeter_mav.records import FirstOrder, GameResult
 from perimeter_mav.telemetry import make_recorder, record_result
 from perimeter_mav.telemetry import rerun_recorder as rrec
-from perimeter_mav.telemetry.bench import bench_recorder, synthetic_tick
 from perimeter_mav.telemetry.rrd_read import read_rrd
 
 R = 10.0

@@ -1,4 +1,6 @@
-"""Cost per tick of the Rerun recorder: ``python -m perimeter_mav.telemetry.bench [--ticks N] [--rrd PATH]``.
+"""Cost per tick of the Rerun recorder: ``perimeter-mav bench recorder``.
+
+``python -m mission.bench.recorder [--ticks N] [--rrd PATH]`` for other sizes or to keep the file.
 
 Feeds the recorder synthetic ticks shaped exactly like the runner's (both agents moving around the
 hemisphere, every field of the runner's :class:`~perimeter_mav.records.TickRecord`) into an .rrd file and reports the wall time of
@@ -79,6 +81,11 @@ def bench_recorder(
         os.remove(path)
         os.rmdir(os.path.dirname(path))
     return stats
+
+
+def run() -> dict[str, Any]:
+    """``perimeter-mav bench recorder``: 2000 ticks at 20 Hz into a temporary .rrd."""
+    return bench_recorder()
 
 
 def main(argv: list[str] | None = None) -> int:

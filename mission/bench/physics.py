@@ -1,10 +1,13 @@
-"""Benchmark the simulated vehicles' physics + controllers (sim.models) in a tight loop.
+"""The simulated vehicles' physics + controllers (``sim.models``) in a tight loop, no autopilot, no MAVLink.
 
-Run: ``/work/venv/bin/python tools/bench/bench_sim.py`` (prints the dict of :func:`run_bench`).
+Run: ``perimeter-mav bench physics [--json]`` (or ``python -m mission.bench.physics``).
 
 Each measurement simulates ``sim_s`` seconds of a realistic manoeuvre in ``step(chunk_s)`` calls (the
 way the autopilot layer drives a model), reading ``state`` after every call, and reports the median
-over ``repeats`` runs, after a warm-up run that triggers (or loads) the numba JIT compilation.
+over ``repeats`` runs, after a warm-up run that triggers (or loads) the numba JIT compilation. The quad
+flies a climb, a 30 m square at the speed limit with yaw changes, a velocity leg and a return, on the native
+flight dynamics and on JSBSim (:func:`jsbsim_realtime_factor`, what ``bench sim`` reports as
+``jsbsim_realtime_factor``); the rover drives a square.
 """
 
 from __future__ import annotations
@@ -35,9 +38,9 @@ _ROVER_LEGS = (
 )
 
 
-def _one_run(kind: str, physics_hz: float, sim_s: float, chunk_s: float) -> float:
+def _one_run(kind: str, physics_hz: float, sim_s: float, chunk_s: float, fdm: str = "native") -> float:
     """Wall-clock seconds to simulate ``sim_s`` of the manoeuvre (vehicle construction excluded)."""
-    v = make_vehicle(kind, physics_hz=physics_hz)
+    v = make_vehicle(kind, physics_hz=physics_hz, fdm=fdm)
     legs = _QUAD_LEGS if kind == "quad" else _ROVER_LEGS
     n = round(sim_s / chunk_s)
     per_leg = max(1, n // len(legs))
@@ -68,9 +71,29 @@ def run_bench(
     return out
 
 
+def jsbsim_realtime_factor(
+    sim_s: float = 10.0, *, chunk_s: float = 0.02, physics_hz: float = 1000.0, repeats: int = 1
+) -> float:
+    """Simulated seconds per wall-clock second of one JSBSim quad (median of ``repeats`` after a warm-up)."""
+    _one_run("quad", physics_hz, 1.0, chunk_s, "jsbsim")  # warm-up: loads jsbsim, numba kernels from cache
+    wall = statistics.median(
+        _one_run("quad", physics_hz, sim_s, chunk_s, "jsbsim") for _ in range(max(1, repeats))
+    )
+    return sim_s / wall
+
+
+def run(*, repeats: int = 5) -> dict[str, float]:
+    """``bench physics``: native quad and rover, and the JSBSim quad."""
+    out = run_bench(repeats=repeats)
+    rtf = jsbsim_realtime_factor(10.0, repeats=min(repeats, 3))
+    out["jsbsim_realtime_factor"] = rtf
+    out["jsbsim_us_per_physics_step"] = 1e3 / rtf
+    return out
+
+
 def main() -> None:
-    result = run_bench()
-    print(json.dumps({"machine": platform.processor() or platform.machine(), **result}, indent=2))
+    """Print the figures as JSON."""
+    print(json.dumps({"machine": platform.processor() or platform.machine(), **run()}, indent=2))
 
 
 if __name__ == "__main__":

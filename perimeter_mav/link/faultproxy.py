@@ -1,7 +1,8 @@
-"""A fault-injecting UDP proxy for MAVLink links: loss, delay, jitter, duplication, reordering, corruption,
-blackouts and the targeted loss of chosen messages, each direction on its own, seeded.
+"""A fault-injecting UDP proxy for MAVLink links, each direction on its own, seeded.
 
-    python tools/faultproxy.py --target 127.0.0.1:14560 [--listen 127.0.0.1:0] [--loss 0.05] ...
+Loss, delay, jitter, duplication, reordering, corruption, blackouts and the targeted loss of chosen messages.
+
+    python -m perimeter_mav.link.faultproxy --target 127.0.0.1:14560 [--listen 127.0.0.1:0] [--loss 0.05] ...
 
 A client sends to the proxy's listen address (``udpout:127.0.0.1:P``, P from the ready line); the proxy
 forwards to the target from a socket of its own and sends the target's answers back to the client.

@@ -1,10 +1,10 @@
 """Games over lossy links, many seeds: how often they complete, and whether lockstep stays bit-for-bit.
 
-    python tools/bench/faults.py realtime [--seeds 20] [--loss 0.2] [--speedup 2] [--json]
-    python tools/bench/faults.py lockstep [--seeds 5] [--loss 0.05] [--json]
+    perimeter-mav bench faults realtime [--seeds 20] [--loss 0.2] [--speedup 2] [--json]
+    perimeter-mav bench faults lockstep [--seeds 5] [--loss 0.05] [--json]
 
-realtime: the R = 3 m game on two realtime perimeter-sim vehicles, each behind tools/faultproxy.py with
-``--loss`` both ways and its own seed; reports the share of games that completed with the first-order
+realtime: the R = 3 m game on two realtime perimeter-sim vehicles, each behind the fault-injecting proxy
+(``perimeter_mav.link.faultproxy``) with ``--loss`` both ways and its own seed; reports the share of games that completed with the first-order
 winner. lockstep: the same game in lockstep without loss, then once per seed with ``--loss`` (plus 2 %
 duplication and reordering); reports how many lossy games gave exactly the clean result.
 """
@@ -16,14 +16,10 @@ import json
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO))
-
-from perimeter_mav.runner.demo import play_on_links, sim_homes  # noqa: E402
-from perimeter_mav.runner.processes import sim_pair  # noqa: E402
-from perimeter_mav.scenario import from_mapping  # noqa: E402
+from perimeter_mav.runner.demo import play_on_links, sim_homes
+from perimeter_mav.runner.processes import sim_pair
+from perimeter_mav.scenario import from_mapping
 
 SMALL = {"game": {"R_m": 3.0, "r0_over_R": 2.0}, "defender": {"takeoff_altitude_m": 2.0}}
 OUTCOME = ("winner", "terminal_event", "t_final_s", "l_d_over_R", "defender_final_g_m", "intruder_final_g_m")
@@ -33,7 +29,8 @@ def _proxy(port: int, faults: list[str]) -> tuple[subprocess.Popen[str], str]:
     p = subprocess.Popen(
         [
             sys.executable,
-            str(REPO / "tools" / "faultproxy.py"),
+            "-m",
+            "perimeter_mav.link.faultproxy",
             "--target",
             f"127.0.0.1:{port}",
             "--exit-on-eof",

@@ -1,6 +1,6 @@
 """Soak: many lockstep games back to back in one process; file descriptors, threads and memory must stay flat.
 
-    python tools/bench/soak.py [--games 50] [--json]
+    perimeter-mav bench soak [--games 50] [--json]      (or python -m mission.bench.soak ...)
 
 Each game starts its two perimeter-sim processes, plays the R = 3 m game in lockstep and stops them, as the
 experiments do. After every game the runner process's open descriptors (/proc/self/fd), threads
@@ -16,9 +16,6 @@ import json
 import os
 import sys
 import time
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from perimeter_mav.runner.demo import run_sim_game
 from perimeter_mav.scenario import from_mapping

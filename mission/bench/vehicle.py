@@ -81,7 +81,7 @@ def _vehicle_rtf(kind: str, sim_s: float, repeats: int) -> float:
 
 def run(sim_s: float = 20.0, repeats: int = 3) -> dict[str, float]:
     """Real-time factors of the quadrotor and the rover (median of ``repeats`` runs of ``sim_s``)."""
-    from sim.jsbsim.bench import jsbsim_realtime_factor
+    from mission.bench.physics import jsbsim_realtime_factor
 
     return {
         "quad_realtime_factor": _vehicle_rtf("quad", sim_s, repeats),

@@ -1,0 +1,14 @@
+"""Every benchmark of the project, in one place; ``perimeter-mav bench NAME [--json]`` runs one.
+
+| name | module | what it measures |
+| --- | --- | --- |
+| solver | ``solver`` | the breaching-point solver, scalar and vectorised |
+| physics | ``physics`` | the vehicles' physics + controllers alone (native quad, rover, JSBSim quad) |
+| sim | ``vehicle`` | one whole simulated vehicle in lockstep: physics, autopilot, telemetry encoding |
+| loop | ``loop`` | the cross-feedback loop over MAVLink against two lockstep perimeter-sim processes |
+| recorder | ``recorder`` | the Rerun recorder's cost per tick |
+| soak | ``soak`` | many games in one process: descriptors, threads, memory flat |
+| faults | ``faults`` | games over lossy links: completion share (realtime), bit-for-bit (lockstep) |
+
+Benchmarks sit above the library and the simulator (they import both), like the experiments.
+"""

@@ -1,1 +1,0 @@
-"""Benchmarks behind ``perimeter-mav bench ...`` (figures are medians; never asserted in tests)."""
