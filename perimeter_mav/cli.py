@@ -9,14 +9,15 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NoReturn
 
 from perimeter_mav.game.errors import GameInputError
 from perimeter_mav.link.endpoint import EndpointError
 from perimeter_mav.records import GameResult
 from perimeter_mav.runner.processes import SimStartError
-from perimeter_mav.scenario import ScenarioError
+from perimeter_mav.scenario import Scenario, ScenarioError
+from perimeter_mav.telemetry.base import Recorder
 
 
 class CliError(Exception):
@@ -144,12 +145,12 @@ def _summary_lines(result: GameResult) -> list[str]:
     return lines
 
 
-def _log(args: argparse.Namespace):  # -> Callable[[str], None]
+def _log(args: argparse.Namespace) -> Callable[[str], None]:
     """The event log on stdout (nothing with --quiet)."""
     return (lambda _m: None) if args.quiet else (lambda m: print(m, flush=True))
 
 
-def _warn(args: argparse.Namespace):  # -> Callable[[str], None]
+def _warn(args: argparse.Namespace) -> Callable[[str], None]:
     """Warnings and errors: in the log, or on stderr with --quiet (they are never silenced)."""
     if args.quiet:
         return lambda m: print(m, file=sys.stderr, flush=True)
@@ -183,7 +184,7 @@ def _finish(args: argparse.Namespace, result: GameResult) -> int:
     return 0 if result.winner else 1
 
 
-def _recorder(args: argparse.Namespace, scenario: object):  # -> Recorder
+def _recorder(args: argparse.Namespace, scenario: Scenario) -> Recorder:
     """The recorder the flags ask for (a null recorder without --rrd / --rerun)."""
     from perimeter_mav.telemetry import RecorderError, make_recorder
 
@@ -192,8 +193,8 @@ def _recorder(args: argparse.Namespace, scenario: object):  # -> Recorder
             rrd_path=args.rrd,
             rerun=args.rerun,
             rerun_url=args.rerun_url,
-            nu=scenario.nu,  # type: ignore[attr-defined]
-            defender_speed_mps=scenario.defender_speed_mps,  # type: ignore[attr-defined]
+            nu=scenario.nu,
+            defender_speed_mps=scenario.defender_speed_mps,
         )
     except RecorderError as exc:
         raise CliError(f"perimeter-mav {args.command}: {exc}") from None
@@ -248,7 +249,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return _finish(args, result)
 
 
-def _demo_sitl(args: argparse.Namespace, scenario: object) -> int:
+def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
     """``demo --sitl ardupilot|px4 --sitl-dir PATH``: the demo on real SITL binaries."""
     import os
 
@@ -268,12 +269,12 @@ def _demo_sitl(args: argparse.Namespace, scenario: object) -> int:
     if not speedup > 0:
         raise CliError(f"perimeter-mav demo: --speedup {speedup} must be > 0")
     what = "ArduCopter + Rover" if args.sitl == "ardupilot" else "PX4 SIH quad + ackermann rover"
-    print(f"{scenario.name}: {what} SITL from {sitl_dir}, x{speedup:g}")  # type: ignore[attr-defined]
+    print(f"{scenario.name}: {what} SITL from {sitl_dir}, x{speedup:g}")
     rec = _recorder(args, scenario)
     result = _recorded(
         rec,
         lambda r: run_sitl_game(
-            scenario,  # type: ignore[arg-type]
+            scenario,
             autopilot=args.sitl,
             sitl_dir=sitl_dir,
             speedup=speedup,

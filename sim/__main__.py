@@ -196,7 +196,7 @@ def _resolve(host: str, port: int) -> tuple[str, int]:
         infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
     except (OSError, UnicodeError) as exc:
         raise CliError(f"--out {host}:{port}: cannot resolve {host!r} ({exc})") from exc
-    return infos[0][4][0], port
+    return str(infos[0][4][0]), port
 
 
 def _check_params(args: argparse.Namespace) -> None:

@@ -21,6 +21,7 @@ import struct
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
@@ -199,7 +200,7 @@ class VehicleServer:
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
         self._wake_w.setblocking(False)
-        self._old_handlers: dict[int, object] = {}
+        self._old_handlers: dict[int, Any] = {}  # signal -> the handler to put back
         self._old_wakeup = -1
         self._last_sig_warn_s = -math.inf
         self._sig_dropped_reported = 0

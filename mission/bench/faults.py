@@ -16,6 +16,7 @@ import json
 import subprocess
 import sys
 import time
+from typing import Any
 
 from perimeter_mav.runner.demo import play_on_links, sim_homes
 from perimeter_mav.runner.processes import sim_pair
@@ -45,7 +46,9 @@ def _proxy(port: int, faults: list[str]) -> tuple[subprocess.Popen[str], str]:
     return p, "udpout:" + line.split("listen=")[1].split()[0]
 
 
-def game(faults_d: list[str] | None, faults_a: list[str] | None, *, lockstep: bool, speedup: float) -> dict:
+def game(
+    faults_d: list[str] | None, faults_a: list[str] | None, *, lockstep: bool, speedup: float
+) -> dict[str, Any]:
     """One game, each vehicle behind a proxy with its faults (None: direct)."""
     s = from_mapping(SMALL)
     d_home, a_home = sim_homes(s)

@@ -17,12 +17,16 @@ from perimeter_mav.scenario import load_scenario
 def run(repeats: int = 3, autopilot: str = "ardupilot") -> dict[str, float]:
     """Median over ``repeats`` demo games of the loop's figures."""
     scenario = load_scenario(str(files("mission") / "demo.toml"))
-    med, p99, rtf = [], [], []
+    med: list[float] = []
+    p99: list[float] = []
+    rtf: list[float] = []
     for _ in range(repeats):
         res = run_sim_game(scenario, lockstep=True, autopilot=autopilot, log=lambda _m: None)
         loop = res.loop
         if not loop.ticks:
             raise RuntimeError(f"the benchmark game did not run: {res.error}")
+        assert loop.decision_latency_us_median is not None and loop.decision_latency_us_p99 is not None
+        assert loop.realtime_factor is not None
         med.append(loop.decision_latency_us_median)
         p99.append(loop.decision_latency_us_p99)
         rtf.append(loop.realtime_factor)

@@ -244,7 +244,7 @@ def execute(spec: RunSpec, out_dir: str) -> dict[str, Any]:
         if traj is not None and row["status"] == "ok":
             tdir = Path(out_dir) / "traj"
             tdir.mkdir(parents=True, exist_ok=True)
-            np.savez_compressed(tdir / f"{traj_name(spec.key)}.npz", **traj)
+            np.savez_compressed(tdir / f"{traj_name(spec.key)}.npz", **traj)  # type: ignore[arg-type]
     except KeyboardInterrupt:
         row["status"] = "interrupted"
     except Exception as exc:  # a failed run is recorded (and retried on resume), never fatal

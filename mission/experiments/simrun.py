@@ -25,6 +25,7 @@ import re
 import tempfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
+from functools import partial
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
@@ -129,6 +130,10 @@ def apply_variation(s: Scenario, v: Variation) -> Scenario:
     )
 
 
+def _with_value(m: re.Match[str], *, value: float) -> str:
+    return f"{m.group(1)}{value!r}"
+
+
 def perturbed_airframe(v: Variation, directory: Path) -> Path | None:
     """A copy of the ``quad_paper`` airframe with the motor tolerances applied (``None``: nominal)."""
     if v.thrust_factor == 1.0 and v.motor_tau_factor == 1.0:
@@ -143,7 +148,7 @@ def perturbed_airframe(v: Variation, directory: Path) -> Path | None:
         if match is None:
             raise RuntimeError(f"airframe quad_paper.toml has no key {key}: cannot apply the tolerance")
         value = float(match.group(2)) * fac
-        text = pattern.sub(lambda m, value=value: f"{m.group(1)}{value!r}", text, count=1)
+        text = pattern.sub(partial(_with_value, value=value), text, count=1)
     path = directory / f"quad_paper_seed{v.seed}.toml"
     path.write_text(text, encoding="utf-8")
     return path

@@ -267,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     def direction(which: str) -> Direction:
         def pick(name: str) -> float:
             v = getattr(args, f"{name}_{which}")
-            return getattr(args, name) if v is None else v
+            return float(getattr(args, name) if v is None else v)
 
         return Direction(
             loss=pick("loss"),

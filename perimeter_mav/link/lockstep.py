@@ -18,11 +18,11 @@ time passing, so their retries happen at the same sim instant.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from perimeter_mav.link.errors import LinkLostError
-from perimeter_mav.link.vehicle_link import VehicleLink
+from perimeter_mav.link.vehicle_link import Message, VehicleLink
 from perimeter_mav.mavwire import MAV_CMD_LOCKSTEP_ADVANCE
 from perimeter_mav.mavwire import mavlink2 as M
 
@@ -41,7 +41,7 @@ class _Pending:
     sent_s: float
     retry_s: float = RETRY_FIRST_S
     attempts: int = 0
-    ack: object | None = None
+    ack: Message | None = None
     ack_s: float = 0.0
     done: bool = False
 
@@ -49,7 +49,7 @@ class _Pending:
 class LockstepDriver:
     """Advances several lockstep vehicles together, exactly once (see the module docstring)."""
 
-    def __init__(self, links: Sequence[VehicleLink], *, clock: object = time.monotonic) -> None:
+    def __init__(self, links: Sequence[VehicleLink], *, clock: Callable[[], float] = time.monotonic) -> None:
         self.links = list(links)
         for link in self.links:
             link.dedupe = True
@@ -59,7 +59,7 @@ class LockstepDriver:
         self.repeats = 0  # advances asked again (lost request or ACK, incomplete interval, lost target)
 
     def _now(self) -> float:
-        return float(self.clock())  # type: ignore[operator]
+        return self.clock()
 
     @property
     def in_flight(self) -> bool:
@@ -89,8 +89,8 @@ class LockstepDriver:
                     next_ask = now + RETRY_FIRST_S
                 link.wait(0.01)
                 for ack in link.acks.pop(MAV_CMD_LOCKSTEP_ADVANCE, []):
-                    if ack.result == M.MAV_RESULT_ACCEPTED:  # type: ignore[attr-defined]
-                        self.t_ms[link.name] = int(ack.result_param2)  # type: ignore[attr-defined]
+                    if ack.result == M.MAV_RESULT_ACCEPTED:
+                        self.t_ms[link.name] = int(ack.result_param2)
                 if now > deadline:
                     link.raise_if_unusable()
                     raise LinkLostError(f"{link.name}: no answer to a lockstep sync within {TIMEOUT_S:g} s")
@@ -98,10 +98,11 @@ class LockstepDriver:
     def _missing(self, link: VehicleLink, p: _Pending) -> int:
         """How many frames of the interval have not arrived (0 when it is whole or cannot be checked)."""
         ack = p.ack
-        n = int(ack.progress)  # type: ignore[attr-defined]
+        assert ack is not None
+        n = int(ack.progress)
         if n >= UNVERIFIABLE or link.heartbeat is None:
             return 0
-        ack_seq = ack.get_seq()  # type: ignore[attr-defined]
+        ack_seq = ack.get_seq()
         return sum(1 for k in range(1, n + 1) if link.seq_rx_index.get((ack_seq - k) % 256, -1) < p.rx_index0)
 
     def poll(self) -> bool:
@@ -114,7 +115,7 @@ class LockstepDriver:
                 continue
             link.pump()
             for ack in link.acks.pop(MAV_CMD_LOCKSTEP_ADVANCE, []):
-                result = ack.result  # type: ignore[attr-defined]
+                result = ack.result
                 if result == M.MAV_RESULT_TEMPORARILY_REJECTED:
                     # our last position target has not arrived: send it again, then ask again
                     link.resend_last_setpoint()
@@ -124,7 +125,7 @@ class LockstepDriver:
                     raise LinkLostError(
                         f"{link.name}: lockstep advance refused ({result}): not a lockstep sim?"
                     )
-                t_ms = int(ack.result_param2)  # type: ignore[attr-defined]
+                t_ms = int(ack.result_param2)
                 if t_ms == p.target_ms and p.ack is None:
                     p.ack, p.ack_s = ack, now
                 elif t_ms > p.target_ms:

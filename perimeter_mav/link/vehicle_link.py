@@ -26,7 +26,7 @@ import selectors
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,6 +56,8 @@ from perimeter_mav.mavwire import (
 
 FloatArray = NDArray[np.float64]
 Flavour = Literal["ardupilot", "px4", "unknown"]
+_T = TypeVar("_T")
+Message = Any  # pymavlink's MAVLink_message: the library is untyped, so its fields are Any
 
 M = mavlink2
 IGNORE_ACC = 0b111 << 6
@@ -238,13 +240,13 @@ class VehicleLink:
         self.landed_state: int | None = None  # MAV_LANDED_STATE of EXTENDED_SYS_STATE
         self.ekf_flags: int | None = None  # EKF_STATUS_REPORT flags (ArduPilot)
         self.statustexts: collections.deque[StatusText] = collections.deque(maxlen=200)
-        self.acks: dict[int, list[object]] = {}
+        self.acks: dict[int, list[Message]] = {}
         self.params: dict[str, float] = {}
         self.last_rx_s = clock()
         self.counters = LinkCounters()
         self.clock_sync = ClockSync()
         #: called with every decoded message from the vehicle
-        self.on_message: Callable[[object], None] | None = None
+        self.on_message: Callable[[Message], None] | None = None
         #: called with every STATUSTEXT of the vehicle
         self.on_statustext: Callable[[VehicleLink, StatusText], None] | None = None
         #: called with every frame in or out: (``"rx"`` / ``"tx"``, bytes, time.time()); .tlog writers, routers
@@ -256,7 +258,7 @@ class VehicleLink:
         self.dedupe = False
         #: ``time_boot_ms`` stamp of the newest position target sent and the message itself (lockstep)
         self.setpoint_stamp_ms = 0
-        self.last_setpoint: object | None = None
+        self.last_setpoint: Message | None = None
         self.rx_frames = 0  # frames accepted from the autopilot component
         self.seq_rx_index: dict[int, int] = {}  # sequence number -> rx_frames index of its last arrival
         self._seen_seq: collections.deque[int] = collections.deque(maxlen=SEQ_WINDOW)
@@ -283,9 +285,9 @@ class VehicleLink:
             return (self.want_sysid or 0, self.want_compid or 0)
         return self.heartbeat.sysid, self.heartbeat.compid
 
-    def send(self, msg: object) -> float:
+    def send(self, msg: Message) -> float:
         """Encode and send one message; returns time.monotonic() after it left the socket."""
-        buf = msg.pack(self.mav)  # type: ignore[attr-defined]
+        buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         self.transport.send(buf)
         self.counters.tx_messages += 1
@@ -385,12 +387,12 @@ class VehicleLink:
             else:
                 self._sel.select(min(left, 0.05))
 
-    def _handle(self, msg: object) -> int:
+    def _handle(self, msg: Message) -> int:
         """Keep what one decoded message says; returns 1 if it was the vehicle's and used, else 0."""
-        mtype = msg.get_type()  # type: ignore[attr-defined]
-        src = msg.get_srcSystem(), msg.get_srcComponent()  # type: ignore[attr-defined]
+        mtype = msg.get_type()
+        src = msg.get_srcSystem(), msg.get_srcComponent()
         if mtype == "HEARTBEAT":
-            if msg.type == M.MAV_TYPE_GCS or msg.autopilot == M.MAV_AUTOPILOT_INVALID:  # type: ignore[attr-defined]
+            if msg.type == M.MAV_TYPE_GCS or msg.autopilot == M.MAV_AUTOPILOT_INVALID:
                 return 0
             if self.want_sysid is not None and src[0] != self.want_sysid:
                 return 0
@@ -404,7 +406,7 @@ class VehicleLink:
         if header is not None and header.incompat_flags & M.MAVLINK_IFLAG_SIGNED:
             self.counters.rx_signed += 1
         if self.heartbeat is not None and src[1] == self.heartbeat.compid:
-            seq = msg.get_seq()  # type: ignore[attr-defined]
+            seq = msg.get_seq()
             if self.dedupe:
                 if seq in self._seen_seq:
                     self.counters.rx_duplicate += 1
@@ -417,11 +419,11 @@ class VehicleLink:
             self.heartbeat = Heartbeat(
                 src[0],
                 src[1],
-                msg.autopilot,  # type: ignore[attr-defined]
-                msg.type,  # type: ignore[attr-defined]
-                msg.base_mode,  # type: ignore[attr-defined]
-                msg.custom_mode,  # type: ignore[attr-defined]
-                msg.system_status,  # type: ignore[attr-defined]
+                msg.autopilot,
+                msg.type,
+                msg.base_mode,
+                msg.custom_mode,
+                msg.system_status,
             )
             self.heartbeat_rx_s = now
         self.counters.rx_messages += 1
@@ -429,18 +431,18 @@ class VehicleLink:
         if mtype == "LOCAL_POSITION_NED":
             self._on_local_position(msg, now)
         elif mtype == "COMMAND_ACK":
-            self.acks.setdefault(msg.command, []).append(msg)  # type: ignore[attr-defined]
+            self.acks.setdefault(msg.command, []).append(msg)
         elif mtype == "ATTITUDE_QUATERNION":
-            q = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=float)  # type: ignore[attr-defined]
-            if np.all(np.isfinite(q)) and abs(float(q @ q) - 1.0) < 0.1:
+            q = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=np.float64)
+            if np.all(np.isfinite(q)) and abs(float(np.dot(q, q)) - 1.0) < 0.1:
                 self.attitude_q = q
             else:
                 self.counters.rx_bad += 1
         elif mtype == "GLOBAL_POSITION_INT":
-            self.global_pos = (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)  # type: ignore[attr-defined]
+            self.global_pos = (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)
         elif mtype == "HOME_POSITION":
-            local = np.array([msg.x, msg.y, msg.z], dtype=float)  # type: ignore[attr-defined]
-            geo = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)  # type: ignore[attr-defined]
+            local = np.array([msg.x, msg.y, msg.z], dtype=np.float64)
+            geo = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
             if (
                 _valid_geo(*geo)
                 and np.all(np.isfinite(local))
@@ -450,28 +452,28 @@ class VehicleLink:
             else:
                 self.counters.rx_bad += 1
         elif mtype == "GPS_GLOBAL_ORIGIN":
-            geo = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)  # type: ignore[attr-defined]
+            geo = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
             if _valid_geo(*geo):
                 self.origin_geo = geo
             else:
                 self.counters.rx_bad += 1
         elif mtype == "SYS_STATUS":
             self.sys_status = SysStatus(
-                msg.onboard_control_sensors_present,  # type: ignore[attr-defined]
-                msg.onboard_control_sensors_enabled,  # type: ignore[attr-defined]
-                msg.onboard_control_sensors_health,  # type: ignore[attr-defined]
+                msg.onboard_control_sensors_present,
+                msg.onboard_control_sensors_enabled,
+                msg.onboard_control_sensors_health,
             )
         elif mtype == "EXTENDED_SYS_STATE":
-            self.landed_state = int(msg.landed_state)  # type: ignore[attr-defined]
+            self.landed_state = int(msg.landed_state)
         elif mtype == "EKF_STATUS_REPORT":
-            self.ekf_flags = int(msg.flags)  # type: ignore[attr-defined]
+            self.ekf_flags = int(msg.flags)
         elif mtype == "TIMESYNC":
-            if msg.tc1 != 0:  # type: ignore[attr-defined]
-                self.clock_sync.on_reply(msg.tc1, msg.ts1, now)  # type: ignore[attr-defined]
+            if msg.tc1 != 0:
+                self.clock_sync.on_reply(msg.tc1, msg.ts1, now)
         elif mtype == "PARAM_VALUE":
-            self.params[msg.param_id] = float(msg.param_value)  # type: ignore[attr-defined]
+            self.params[msg.param_id] = float(msg.param_value)
         elif mtype == "STATUSTEXT":
-            st = StatusText(int(msg.severity), str(msg.text), now)  # type: ignore[attr-defined]
+            st = StatusText(int(msg.severity), str(msg.text), now)
             self.statustexts.append(st)
             self.counters.statustext.append(st.text)
             del self.counters.statustext[:-50]
@@ -481,9 +483,9 @@ class VehicleLink:
             self.on_message(msg)
         return 1
 
-    def _on_local_position(self, msg: object, now: float) -> None:
-        t = msg.time_boot_ms / 1000.0  # type: ignore[attr-defined]
-        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)  # type: ignore[attr-defined]
+    def _on_local_position(self, msg: Message, now: float) -> None:
+        t = msg.time_boot_ms / 1000.0
+        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
         if not all(math.isfinite(v) and abs(v) < MAX_ABS_VALUE for v in values):
             self.counters.rx_bad += 1  # a position no estimator reports: dropped, never steered on
             return
@@ -494,8 +496,8 @@ class VehicleLink:
         self._local_seq += 1
         state = LocalState(
             t,
-            np.array([msg.x, msg.y, msg.z], dtype=float),  # type: ignore[attr-defined]
-            np.array([msg.vx, msg.vy, msg.vz], dtype=float),  # type: ignore[attr-defined]
+            np.array([msg.x, msg.y, msg.z], dtype=np.float64),
+            np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64),
             now,
             self._local_seq,
         )
@@ -667,7 +669,7 @@ class VehicleLink:
         self.send(self.mav.timesync_encode(0, ClockSync.request_token(self.clock())))
 
     # ----------------------------------------------------------------- commands
-    def _wait_answer(self, timeout_s: float, done: Callable[[], object]) -> object:
+    def _wait_answer(self, timeout_s: float, done: Callable[[], _T | None]) -> _T | None:
         """Pump (and keep streams alive) until ``done()`` returns something or ``timeout_s`` passes."""
         deadline = self.clock() + timeout_s
         while True:
@@ -700,9 +702,9 @@ class VehicleLink:
         sysid, compid = self.target
         sent_s = self.clock()
 
-        def ack() -> object:
+        def ack() -> Message | None:
             for a in self.acks.pop(command, []):
-                if a.result != M.MAV_RESULT_IN_PROGRESS:  # type: ignore[attr-defined]
+                if a.result != M.MAV_RESULT_IN_PROGRESS:
                     return a
             return None
 
@@ -712,10 +714,10 @@ class VehicleLink:
             got = self._wait_answer(timeout_s, ack)
             if got is None:
                 continue
-            result = got.result  # type: ignore[attr-defined]
+            result = got.result
             if result != M.MAV_RESULT_ACCEPTED:
                 said = self._wait_answer(REASON_WAIT_S, lambda: self.last_statustext(since_s=sent_s))
-                reason = said.text if isinstance(said, StatusText) else None
+                reason = said.text if said is not None else None
                 raise CommandRefusedError(self.name, name, _enum_name("MAV_RESULT", result), reason)
             return got
         raise self._diagnose_silence(f"{name} after {retries + 1} attempts")
@@ -730,7 +732,7 @@ class VehicleLink:
             )
             got = self._wait_answer(timeout_s, lambda: self.params.get(name))
             if got is not None:
-                return float(got)  # type: ignore[arg-type]
+                return got
         raise self._diagnose_silence(f"PARAM_SET {name} = {value}")
 
     def get_param(self, name: str, *, timeout_s: float = 1.0, retries: int = 1) -> float:
@@ -741,7 +743,7 @@ class VehicleLink:
             self.send(self.mav.param_request_read_encode(sysid, compid, name.encode(), -1))
             got = self._wait_answer(timeout_s, lambda: self.params.get(name))
             if got is not None:
-                return float(got)  # type: ignore[arg-type]
+                return got
         raise CommandTimeoutError(f"{self.name}: no PARAM_VALUE for {name} (does this autopilot have it?)")
 
     def request_interval(self, message_id: int, rate_hz: float, *, required: bool = True) -> None:

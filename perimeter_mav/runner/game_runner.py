@@ -31,6 +31,7 @@ import statistics
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -511,7 +512,7 @@ class GameRunner:
         return True
 
     def _judged(
-        self, agent: _Agent, what: str, send: Callable[[], None], achieved: Callable[[], bool]
+        self, agent: _Agent, what: str, send: Callable[[], object], achieved: Callable[[], bool]
     ) -> None:
         """Send a command; if it is refused or unanswered, let the vehicle's state decide.
 
@@ -911,9 +912,7 @@ class GameRunner:
                     raise LinkLostError(f"{agent.role}: link lost, hold not sent")
                 mode = agent.p.hold_mode
                 link.send_set_mode(mode)
-                link.wait_until(
-                    lambda lk=link, m=mode: lk.in_mode(m), 2.0, f"mode {mode}", pump=self._hold_pump
-                )
+                link.wait_until(partial(link.in_mode, mode), 2.0, f"mode {mode}", pump=self._hold_pump)
                 self._event(f"{agent.role}: holding in {link.mode_name}")
             except Exception as exc:
                 self._event(f"{agent.role}: could not switch to hold: {exc}", "warning")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -115,9 +116,9 @@ class SitlProcess(VehicleProcess):
         """The endpoint the runner uses (udpin: the SITL sends to us)."""
         return self.endpoint
 
-    def stop(self, timeout_s: float = 8.0) -> int | None:
+    def stop(self, timeout_s: float = 8.0, sig: int = signal.SIGTERM) -> int | None:
         """Stop the watchdog (it stops the SITL's process group), then remove the working directory."""
-        code = VehicleProcess.stop(self, timeout_s)
+        code = VehicleProcess.stop(self, timeout_s, sig)
         if self.workdir is not None:
             with contextlib.suppress(OSError):
                 self.workdir.cleanup()

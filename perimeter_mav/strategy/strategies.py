@@ -144,7 +144,7 @@ def make_strategy(role: str, name: str, params: GameParams) -> Strategy:
     """A fresh strategy by name, e.g. ``make_strategy("defender", "baseline", params)``."""
     if role not in REGISTRY:
         raise GameInputError("role", role, "'defender' or 'intruder'")
-    table = REGISTRY[role]  # type: ignore[index]
+    table = REGISTRY[role]
     if name not in table:
         raise GameInputError(f"{role} strategy", name, "one of " + ", ".join(repr(n) for n in sorted(table)))
     return table[name](params)

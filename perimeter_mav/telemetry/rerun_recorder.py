@@ -40,17 +40,18 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import NDArray
 
-try:  # the public send_columns() minus its per-call Python checks; the columns below are built to match
-    from rerun_bindings import send_arrow_chunk as _send_arrow_chunk
-except ImportError:  # pragma: no cover - another rerun-sdk layout: fall back to rr.send_columns
-    _send_arrow_chunk = None
-
 from perimeter_mav.game.breaching import solve, warm_up
 from perimeter_mav.game.errors import GameInputError
 from perimeter_mav.game.frames import relative_config
 from perimeter_mav.records import GameResult, TickRecord
 from perimeter_mav.telemetry import geometry as geo
 from perimeter_mav.telemetry.viewer import RerunProcess
+
+_send_arrow_chunk: Any
+try:  # the public send_columns() minus its per-call Python checks; the columns below are built to match
+    from rerun_bindings import send_arrow_chunk as _send_arrow_chunk
+except ImportError:  # pragma: no cover - another rerun-sdk layout: fall back to rr.send_columns
+    _send_arrow_chunk = None
 
 FloatArray = NDArray[np.float64]
 
@@ -213,7 +214,8 @@ def _vec_column(component: str, values: FloatArray, *, may_be_nan: bool = True) 
         if not mask.all():
             flat = pa.array(values[mask].astype(np.float32).ravel(), pa.float32())
             inner = pa.FixedSizeListArray.from_arrays(flat, type=typ.value_type)
-            return _Column(desc, pa.ListArray.from_arrays(_offsets(mask.astype(np.int64)), inner, type=typ))
+            counts: NDArray[np.int64] = np.asarray(mask, dtype=np.int64)
+            return _Column(desc, pa.ListArray.from_arrays(_offsets(counts), inner, type=typ))
     flat = pa.array(values.astype(np.float32).ravel(), pa.float32())
     inner = pa.FixedSizeListArray.from_arrays(flat, type=typ.value_type)
     return _Column(desc, pa.ListArray.from_arrays(_range_offsets(k), inner, type=typ))
@@ -274,7 +276,7 @@ _TEXT_LEVELS = {
 }
 
 
-def _event_level(level: str) -> str:
+def _event_level(level: str) -> rr.TextLogLevel:
     """TextLog level of an event level (the MAV_SEVERITY names the runner uses)."""
     return _TEXT_LEVELS.get(level, rr.TextLogLevel.INFO)
 
@@ -758,7 +760,7 @@ class RerunRecorder:
                 recording=self._native,
             )
         else:
-            self.rec.send_columns(path, indexes=indexes, columns=columns)
+            self.rec.send_columns(path, indexes=indexes, columns=columns)  # type: ignore[arg-type]
 
     def _send_trails(self) -> None:
         lo = max(0, self._n - self.trail_window_ticks)
