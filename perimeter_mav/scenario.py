@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
+from perimeter_mav.closedloop import MAX_DELAY_S, MAX_LAG_S, ClosedLoopModel
 from perimeter_mav.strategy import strategy_names
 
 
@@ -56,6 +57,11 @@ class Scenario:
     limit_speed: bool = True  # carrot mode: cap the vehicles' speed parameters at the players' speeds
     ready_timeout_s: float = 120.0  # how long to wait for the autopilots to be ready to arm
     gcs_failsafe: Literal["off", "land", "rtl"] = "off"  # the autopilots' own link-loss failsafe for the game
+    # the defender's identified closed loop (perimeter-mav identify), which the "predictive" strategy plans on
+    model_lag_s: float = 0.0
+    model_delay_s: float = 0.0
+    model_accel_max_mps2: float | None = None  # None: no acceleration limit
+    model_jerk_max_mps3: float | None = None  # None: no jerk limit
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
@@ -69,6 +75,26 @@ class Scenario:
     def fence_altitude(self) -> float:
         """Maximum altitude above the centre actually used."""
         return self.fence_altitude_m if self.fence_altitude_m is not None else self.R_m + 5.0
+
+    @property
+    def defender_model(self) -> ClosedLoopModel:
+        """The defender's closed-loop model (``[defender] model_*``; the point particle by default)."""
+        return ClosedLoopModel(
+            lag_s=float(self.model_lag_s),
+            delay_s=float(self.model_delay_s),
+            accel_max_mps2=None if self.model_accel_max_mps2 is None else float(self.model_accel_max_mps2),
+            jerk_max_mps3=None if self.model_jerk_max_mps3 is None else float(self.model_jerk_max_mps3),
+        )
+
+    def with_defender_model(self, model: ClosedLoopModel) -> Scenario:
+        """The same scenario with the defender's model replaced (e.g. from an identify JSON)."""
+        return replace(
+            self,
+            model_lag_s=model.lag_s,
+            model_delay_s=model.delay_s,
+            model_accel_max_mps2=model.accel_max_mps2,
+            model_jerk_max_mps3=model.jerk_max_mps3,
+        )
 
     @property
     def dt_s(self) -> float:
@@ -104,6 +130,10 @@ _LAYOUT: dict[str, dict[str, str]] = {
         "segment_m": "dl_m",
         "step": "defender_step",
         "takeoff_altitude_m": "takeoff_altitude_m",
+        "model_lag_s": "model_lag_s",
+        "model_delay_s": "model_delay_s",
+        "model_accel_max_mps2": "model_accel_max_mps2",
+        "model_jerk_max_mps3": "model_jerk_max_mps3",
     },
     "intruder": {
         "strategy": "intruder_strategy",
@@ -203,6 +233,14 @@ def validate(s: Scenario) -> Scenario:
         names = strategy_names(role)  # type: ignore[arg-type]
         if not isinstance(name, str) or name not in names:
             raise _err(f"{role}.strategy", name, "one of " + ", ".join(repr(n) for n in names))
+    for name, hi in (("model_lag_s", MAX_LAG_S), ("model_delay_s", MAX_DELAY_S)):
+        v = getattr(s, name)
+        if not _is_number(v) or not math.isfinite(v) or not 0 <= v <= hi:
+            raise _err(keys[name], v, f"a finite number in [0, {hi:g}] (seconds)")
+    for name, hi in (("model_accel_max_mps2", 1e3), ("model_jerk_max_mps3", 1e5)):
+        v = getattr(s, name)
+        if v is not None and (not _is_number(v) or not math.isfinite(v) or not 1e-3 <= v <= hi):
+            raise _err(keys[name], v, f"a finite number in [0.001, {hi:g}] (or leave it out: no limit)")
     if not isinstance(s.limit_speed, bool):
         raise _err("control.limit_speed", s.limit_speed, "true or false")
     if not (

@@ -193,6 +193,7 @@ class GameRunner:
             v_D=scenario.defender_speed_mps,
             v_A=scenario.intruder_speed_mps,
             defender_step=scenario.defender_step,
+            model=scenario.defender_model,
         )
         self.params = params
         self.defender_strategy = make_strategy("defender", scenario.defender_strategy, params)
@@ -797,7 +798,10 @@ class GameRunner:
         s = self.s
         R = s.R_m
         pa_ground = np.array([pa[0], pa[1], 0.0])
-        obs = Observation(t, pd, pa_ground)
+        vd, va = self._vel_g(self.d), self._vel_g(self.a)
+        if va is not None:
+            va[2] = 0.0
+        obs = Observation(t, pd, pa_ground, vd, va)
         dcmd = self.defender_strategy.decide(obs)
         acmd = self.intruder_strategy.decide(obs)
         d_pos = dcmd.pos_g_m
@@ -820,6 +824,13 @@ class GameRunner:
             self.send_setpoint(self.d, d_pos)
             t_sent = self.send_setpoint(self.a, a_pos)
         return t_sent, dcmd, acmd, d_pos, a_pos
+
+    def _vel_g(self, agent: _Agent) -> FloatArray | None:
+        """The velocity the vehicle reports, in the game frame (None before it has reported one)."""
+        local = agent.link.local
+        if local is None or agent.frame is None:
+            return None
+        return agent.frame.ned_vel_to_game(local.vel_ned_mps)
 
     def _send_game_velocity(
         self, agent: _Agent, pos_g_m: FloatArray, vel_g_mps: FloatArray, tangent_g_mps: FloatArray

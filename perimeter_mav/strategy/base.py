@@ -13,6 +13,7 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from perimeter_mav.closedloop import POINT_MODEL, ClosedLoopModel
 from perimeter_mav.game.errors import GameInputError
 from perimeter_mav.game.moves import breaching_point, move_defender_arc, move_defender_eq9, move_intruder
 
@@ -33,6 +34,9 @@ class GameParams:
     defender_step: Literal["eq9", "arc"] = "eq9"
     dispersal_margin_s: float = 0.05  # intruder's side hysteresis
     hedge_margin: float = 0.05  # defender's continuous hedge, in units of R / v_D
+    #: the defender's closed loop (commanded velocity -> vehicle velocity) the ``predictive`` strategy plans
+    #: on; the point particle (no lag, no delay) by default, and always in the first-order game
+    model: ClosedLoopModel = POINT_MODEL
 
     def __post_init__(self) -> None:
         """Validate, naming the offending field."""
@@ -50,15 +54,23 @@ class GameParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise GameInputError(name, v, ">= 0 seconds")
+        if not isinstance(self.model, ClosedLoopModel):
+            raise GameInputError("model", self.model, "a ClosedLoopModel")
 
 
 @dataclass(frozen=True, slots=True)
 class Observation:
-    """Both agents' latest states in the game frame (cross feedback)."""
+    """Both agents' latest states in the game frame (cross feedback).
+
+    The velocities are what the vehicles report (None where unknown, e.g. the first-order game); only the
+    ``predictive`` defender uses them.
+    """
 
     t_s: float
     defender_pos_g_m: FloatArray  # (3,)
     intruder_pos_g_m: FloatArray  # (3,)
+    defender_vel_g_mps: FloatArray | None = None  # (3,)
+    intruder_vel_g_mps: FloatArray | None = None  # (3,)
 
 
 @dataclass(frozen=True, slots=True)

@@ -4,6 +4,8 @@
 - defender ``baseline``: toward ``B'``, the base point at the intruder's azimuth, at max speed
   (the paper's comparative study).
 - intruder ``optimal``: toward the optimal breaching point ``B`` at max speed (with dispersal hysteresis).
+- defender ``predictive``: the optimal strategy decided for the state predicted over the defender's
+  identified closed loop (:mod:`perimeter_mav.strategy.predictive`; ``GameParams.model``).
 - intruder ``straight``: straight at the nearest perimeter point (its own azimuth).
 """
 
@@ -27,6 +29,7 @@ from perimeter_mav.strategy.base import (
     defender_command,
     intruder_command,
 )
+from perimeter_mav.strategy.predictive import DefenderPredictive
 
 
 def _game_decided(defender_pos_g_m: FloatArray, intruder_pos_g_m: FloatArray) -> bool:
@@ -130,7 +133,7 @@ class IntruderStraight:
 
 
 REGISTRY: dict[Role, dict[str, Callable[[GameParams], Strategy]]] = {
-    "defender": {"optimal": DefenderOptimal, "baseline": DefenderBaseline},
+    "defender": {"optimal": DefenderOptimal, "baseline": DefenderBaseline, "predictive": DefenderPredictive},
     "intruder": {"optimal": IntruderOptimal, "straight": IntruderStraight},
 }
 

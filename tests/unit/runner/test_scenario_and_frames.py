@@ -54,6 +54,13 @@ def test_demo_scenario_is_the_papers_configuration():
         ({"site": {"center": [100.0, 0.0, 0.0]}}, "site.center"),
         ({"weather": {}}, "[weather]"),
         ({"game": {"r0_over_R": 0.5}}, "r0_over_R"),
+        ({"defender": {"model_lag_s": -0.1}}, "defender.model_lag_s"),
+        ({"defender": {"model_lag_s": math.nan}}, "defender.model_lag_s"),
+        ({"defender": {"model_delay_s": "slow"}}, "defender.model_delay_s"),
+        ({"defender": {"model_delay_s": 9.0}}, "defender.model_delay_s"),
+        ({"defender": {"model_accel_max_mps2": 0.0}}, "defender.model_accel_max_mps2"),
+        ({"defender": {"model_accel_max_mps2": math.inf}}, "defender.model_accel_max_mps2"),
+        ({"defender": {"model_jerk_max_mps3": True}}, "defender.model_jerk_max_mps3"),
     ],
 )
 def test_bad_scenarios_name_the_key(data, needle):
@@ -99,6 +106,10 @@ _VALUES = st.one_of(
                     "max_game_time_s",
                     "capture_radius_m",
                     "ready_timeout_s",
+                    "model_lag_s",
+                    "model_delay_s",
+                    "model_accel_max_mps2",
+                    "model_jerk_max_mps3",
                 ]
             ),
             _VALUES,
@@ -116,6 +127,25 @@ def test_any_toml_shaped_input_is_a_scenario_or_one_clear_error(data):
         return
     assert math.isfinite(s.fence_radius) and s.fence_radius > s.r0_m > s.R_m > 0
     assert math.isfinite(s.fence_altitude) and s.fence_altitude > s.R_m
+    assert s.defender_model.horizon_s >= 0.0  # a valid closed-loop model whatever was given
+
+
+def test_defender_model_keys_reach_the_strategy_params():
+    s = from_mapping(
+        {
+            "defender": {
+                "strategy": "predictive",
+                "model_lag_s": 0.11,
+                "model_delay_s": 0.05,
+                "model_accel_max_mps2": 2.5,
+            }
+        }
+    )
+    m = s.defender_model
+    assert (m.lag_s, m.delay_s, m.accel_max_mps2, m.jerk_max_mps3) == (0.11, 0.05, 2.5, None)
+    assert s.to_json()["model_jerk_max_mps3"] is None
+    back = s.with_defender_model(m.__class__(lag_s=0.2))
+    assert back.defender_model.lag_s == 0.2 and back.model_accel_max_mps2 is None
 
 
 def test_unreadable_scenario_files_are_one_clear_error(tmp_path):

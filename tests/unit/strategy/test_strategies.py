@@ -16,7 +16,7 @@ PARAMS = GameParams(R=10.0, nu=1.0, dl=0.72, dl_prime=0.72, v_D=0.8, v_A=0.8)
 
 
 def test_registry_names_and_errors():
-    assert strategy_names("defender") == ["baseline", "optimal"]
+    assert strategy_names("defender") == ["baseline", "optimal", "predictive"]
     assert strategy_names("intruder") == ["optimal", "straight"]
     with pytest.raises(GameInputError, match="one of 'baseline', 'optimal'"):
         make_strategy("defender", "greedy", PARAMS)
