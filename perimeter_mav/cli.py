@@ -342,6 +342,94 @@ def _cmd_play(args: argparse.Namespace) -> int:
     return _finish(args, result)
 
 
+def _identify_vehicle(args: argparse.Namespace) -> tuple[str, bool, list[object], str]:
+    """The vehicle to identify: ``(url, lockstep, processes to stop, what it is)``; starts one if asked."""
+    import os
+
+    given = [x for x in (args.vehicle, args.sim, args.sitl) if x]
+    if len(given) != 1:
+        raise CliError("perimeter-mav identify: give exactly one of --vehicle URL, --sim FDM, --sitl STACK")
+    if args.vehicle:
+        if args.speedup is not None:
+            raise CliError("perimeter-mav identify: --speedup applies to --sim / --sitl (vehicles it starts)")
+        return args.vehicle, args.lockstep, [], args.vehicle
+    if args.speedup is not None and not args.speedup > 0:
+        raise CliError(f"perimeter-mav identify: --speedup {args.speedup} must be > 0")
+    if args.sim:
+        from perimeter_mav.runner.processes import start_sim
+
+        lockstep = args.speedup is None
+        clock = ["--lockstep"] if lockstep else ["--speedup", f"{args.speedup:g}"]
+        proc = start_sim(
+            "vehicle", ["--vehicle", "quad", "--autopilot", args.autopilot, "--fdm", args.sim, *clock]
+        )
+        what = f"perimeter-sim quad ({args.autopilot}, {args.sim}, {'lockstep' if lockstep else f'x{args.speedup:g}'})"
+        return proc.url, lockstep, [proc], what
+    if args.lockstep:
+        raise CliError("perimeter-mav identify: --lockstep is perimeter-sim's; real SITL runs in realtime")
+    from perimeter_mav.runner.sitl import ArduPilotBuild, PX4Build, free_instance, start_ardupilot, start_px4
+
+    env = "PMAV_ARDUPILOT_SITL" if args.sitl == "ardupilot" else "PMAV_PX4_SITL"
+    sitl_dir = args.sitl_dir or os.environ.get(env)
+    if not sitl_dir:
+        raise CliError(f"perimeter-mav identify: --sitl {args.sitl} needs --sitl-dir PATH or {env}")
+    speedup = 1.0 if args.speedup is None else args.speedup
+    home = (-35.363261, 149.165230, 584.0)
+    if args.sitl == "ardupilot":
+        build = ArduPilotBuild.find(sitl_dir)
+        home_txt = f"{home[0]:.9f},{home[1]:.9f},{home[2]:.3f},0"
+        sproc = start_ardupilot(
+            "vehicle",
+            build,
+            vehicle="copter",
+            instance=free_instance(),
+            home=home_txt,
+            speedup=speedup,
+            sysid=1,
+        )
+        what = f"ArduCopter SITL x{speedup:g} ({sitl_dir})"
+    else:
+        sproc = start_px4(
+            "vehicle", PX4Build.find(sitl_dir), model="quad", instance=0, home=home, speedup=speedup
+        )
+        what = f"PX4 SIH quad x{speedup:g} ({sitl_dir})"
+    return sproc.url, False, [sproc], what
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from perimeter_mav.identify import fit
+    from perimeter_mav.link.errors import LinkError
+    from perimeter_mav.runner.identify import IdentifyConfig, IdentifyError, identify_on, identify_report
+
+    try:
+        cfg = IdentifyConfig(
+            speed_mps=args.speed, altitude_m=args.altitude, rate_hz=args.rate, climb=not args.no_climb,
+            land=not args.no_land,
+        )  # fmt: skip
+    except ValueError as exc:
+        raise CliError(f"perimeter-mav identify: {exc}") from None
+    url, lockstep, procs, what = _identify_vehicle(args)
+    print(f"identifying {what}: the game's loop at {cfg.rate_hz:g} Hz, {cfg.speed_mps:g} m/s")
+    try:
+        run = identify_on(url, cfg, lockstep=lockstep, log=_log(args), signing_key=args.signing_key)
+    except (IdentifyError, LinkError) as exc:
+        print(f"perimeter-mav identify: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        for proc in reversed(procs):
+            proc.stop()  # type: ignore[attr-defined]
+    result = fit(run.record)
+    report = identify_report(run, result, cfg, url=url, source=what)
+    for line in report["summary"]:
+        print(line)
+    if args.json:
+        from perimeter_mav.runner.demo import write_json
+
+        write_json(args.json, report)
+        print(f"written to {args.json}")
+    return 0
+
+
 def _rerun_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", metavar="PATH", help="save a Rerun recording (.rrd)")
     p.add_argument(
@@ -427,6 +515,47 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--dry-run", action="store_true", help="print the plan; arm nothing")
     play.add_argument("--quiet", action="store_true", help="only the outcome")
     play.set_defaults(func=_cmd_play)
+
+    ident = sub.add_parser(
+        "identify",
+        help="fit the defender's closed loop (commanded velocity -> velocity) from its own response",
+        description="Fly a quadrotor through steps, ramps, a turn and climbs of velocity commands at the game's "
+        "loop rate, in the setpoint form the runner uses for it, then hold and land; fit delay, lag, "
+        "acceleration and jerk limits (docs/runner.md, 'Identifying a vehicle').",
+        allow_abbrev=False,
+    )
+    ident.add_argument("--vehicle", metavar="URL", help="a running vehicle, e.g. udpout:127.0.0.1:14560")
+    ident.add_argument(
+        "--sim", choices=["native", "jsbsim"], help="start a perimeter-sim quadrotor with this FDM"
+    )
+    ident.add_argument(
+        "--sitl", choices=["ardupilot", "px4"], help="start a real SITL copter (ArduCopter / PX4 SIH)"
+    )
+    ident.add_argument(
+        "--sitl-dir", metavar="PATH", help="with --sitl: the build (or PMAV_ARDUPILOT_SITL / PMAV_PX4_SITL)"
+    )
+    ident.add_argument(
+        "--autopilot", choices=["ardupilot", "px4"], default="ardupilot", help="with --sim: flavour"
+    )
+    ident.add_argument(
+        "--lockstep", action="store_true", help="--vehicle is a perimeter-sim started with --lockstep"
+    )
+    ident.add_argument("--speedup", type=_finite, help="with --sim / --sitl: realtime, sped up X times")
+    ident.add_argument(
+        "--speed", type=_finite, default=1.0, help="command speed (m/s), default 1 (the game's)"
+    )
+    ident.add_argument(
+        "--altitude", type=_finite, default=8.0, help="hover altitude above takeoff (m), default 8"
+    )
+    ident.add_argument(
+        "--rate", type=_finite, default=20.0, help="command rate (Hz), default 20 (the game's loop)"
+    )
+    ident.add_argument("--no-climb", action="store_true", help="leave out the climbing / descending steps")
+    ident.add_argument("--no-land", action="store_true", help="hold at the end instead of landing")
+    ident.add_argument("--signing-key", metavar="KEY", help="MAVLink 2 signing key")
+    ident.add_argument("--json", metavar="PATH", help="save the parameters, fit errors and the data here")
+    ident.add_argument("--quiet", action="store_true", help="only the result")
+    ident.set_defaults(func=_cmd_identify)
 
     view = sub.add_parser("view", help="open a saved Rerun recording", allow_abbrev=False)
     view.add_argument("path", help="the .rrd file")

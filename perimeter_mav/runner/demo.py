@@ -23,10 +23,15 @@ Sensor = Callable[[LocalState], LocalState]
 
 def write_result(path: str | Path, result: GameResult) -> None:
     """Write the result JSON atomically (a crash never leaves half a file)."""
+    write_json(path, result.to_json())
+
+
+def write_json(path: str | Path, data: object) -> None:
+    """Write a JSON document atomically (numpy values as plain numbers)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text(json.dumps(result.to_json(), indent=2, default=_json_default) + "\n", encoding="utf-8")
+    tmp.write_text(json.dumps(data, indent=2, default=_json_default) + "\n", encoding="utf-8")
     os.replace(tmp, p)
 
 

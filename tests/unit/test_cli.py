@@ -45,6 +45,11 @@ def test_solve_human_output_and_vd():
         (["solve", "--psi", "x", "--phi", "0.5", "--r", "20", "--R", "10", "--nu", "1"], "--psi"),
         (["solve", "--psi", "0.9"], "required"),
         (["frobnicate"], "invalid choice"),
+        (["identify"], "exactly one of --vehicle URL, --sim FDM, --sitl STACK"),
+        (["identify", "--vehicle", "udpout:127.0.0.1:9", "--sim", "native"], "exactly one of"),
+        (["identify", "--vehicle", "udpout:127.0.0.1:9", "--speedup", "2"], "--speedup applies"),
+        (["identify", "--vehicle", "udpout:127.0.0.1:9", "--speed", "0"], "speed_mps"),
+        (["identify", "--sitl", "px4", "--lockstep"], "--lockstep is perimeter-sim's"),
     ],
 )
 def test_bad_arguments_one_line_exit_2_no_traceback(args, needle):

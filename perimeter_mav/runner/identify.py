@@ -1,0 +1,539 @@
+"""Flying the identification program (:mod:`perimeter_mav.identify`) on one air vehicle over MAVLink.
+
+The experiment goes through the same path the game does: the vehicle's
+:class:`~perimeter_mav.link.profiles.AutopilotProfile` decides the start (ArduPilot: GUIDED, arm,
+NAV_TAKEOFF, no setpoint during the climb; PX4: setpoints streaming, OFFBOARD, arm, take off on the
+setpoint) and the setpoint form of the game's velocity commands (``velocity``: velocity only, ArduPilot;
+``position_velocity``: a reference advancing at the commanded velocity with the velocity as feed-forward,
+within 1 m of the vehicle, PX4), at the game's loop rate. Lockstep (``perimeter-sim --lockstep``): the
+driver owns time, one advance per tick, exactly once. Realtime: the loop ticks on its own clock at the
+vehicle's rate (its speed-up, from TIMESYNC), and each command is stamped with the vehicle's clock estimate
+when it was sent, so the fitted delay includes the link and the loop's own latency.
+
+After the program the vehicle brakes (zero velocity / the reference held), goes into its hold mode and,
+unless asked not to, lands (ArduPilot LAND, PX4 AUTO.LAND) and is seen on the ground. Any error or Ctrl-C on
+the way: hold mode first, then the error.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from perimeter_mav.closedloop import ClosedLoopModel
+from perimeter_mav.identify import FitResult, Record, Segment, command_at, excitation, program_duration_s
+from perimeter_mav.link.errors import CommandRefusedError, CommandTimeoutError, LinkError
+from perimeter_mav.link.lockstep import LockstepDriver
+from perimeter_mav.link.profiles import AutopilotProfile, profile_for
+from perimeter_mav.link.vehicle_link import Message, VehicleLink
+from perimeter_mav.mavwire import mavlink2 as M
+from perimeter_mav.runner.supervision import Supervisor
+
+FloatArray = NDArray[np.float64]
+
+READY_HOLD_S = 1.0
+LEASH_M = 1.0  # position_velocity form: the reference never runs farther ahead than this
+SETTLE_SPEED_MPS = 0.1
+SETTLE_S = 1.0
+BRAKE_S = 2.0
+LAND_MODES = {"ardupilot": "LAND", "px4": "AUTO.LAND"}
+
+
+class IdentifyError(RuntimeError):
+    """The identification flight could not be flown to its end; says why."""
+
+
+@dataclass(frozen=True, slots=True)
+class IdentifyConfig:
+    """How the identification is flown. m/s, m (above the takeoff point), Hz, s."""
+
+    speed_mps: float = 1.0
+    altitude_m: float = 8.0
+    rate_hz: float = 20.0
+    turn_radius_m: float = 3.0
+    climb: bool = True
+    land: bool = True
+    ready_timeout_s: float = 120.0
+    start_timeout_s: float = 120.0
+
+    def __post_init__(self) -> None:
+        """Validate, naming the field."""
+        for name, lo, hi in (
+            ("speed_mps", 0.05, 10.0),
+            ("altitude_m", 1.5, 500.0),
+            ("rate_hz", 1.0, 100.0),
+            ("turn_radius_m", 0.5, 1000.0),
+            ("ready_timeout_s", 1.0, 3600.0),
+            ("start_timeout_s", 1.0, 3600.0),
+        ):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"{name} = {v!r}: accepted [{lo:g}, {hi:g}]")
+
+    @property
+    def dt_s(self) -> float:
+        """Loop period."""
+        return 1.0 / self.rate_hz
+
+
+@dataclass(slots=True)
+class IdentifyRun:
+    """The flight's record and what was flown."""
+
+    record: Record
+    profile: str
+    setpoint_form: str
+    lockstep: bool
+    events: list[str] = field(default_factory=list)
+    clock_rate: float | None = None
+    timesync_rtt_ms: float | None = None
+    landed: bool | None = None
+
+
+class IdentifyRunner:
+    """Flies the program on one vehicle (see the module docstring)."""
+
+    def __init__(
+        self,
+        link: VehicleLink,
+        config: IdentifyConfig | None = None,
+        *,
+        lockstep: bool = False,
+        log: Callable[[str], None] = print,
+    ) -> None:
+        """Nothing is sent before :meth:`run`."""
+        self.link = link
+        self.cfg = config or IdentifyConfig()
+        self.lockstep = lockstep
+        self.log = log
+        self.driver = LockstepDriver([link]) if lockstep else None
+        self.profile: AutopilotProfile | None = None
+        self.supervisor = Supervisor()
+        self.supervisor.watch("vehicle", link)
+        self.sim_time_s = 0.0
+        self.events: list[str] = []
+        self._dt_ms = round(self.cfg.dt_s * 1000.0)
+        self._stream: tuple[FloatArray | None, FloatArray | None] | None = None
+        self._last_hb_s = -math.inf
+        self._clock_wall_s = time.monotonic()
+        self._stream_sent_s = 0.0
+        self._states: list[tuple[float, FloatArray, FloatArray]] = []
+        link.on_message = self._on_message
+        if not lockstep:
+            link.keepalive = self._keepalive
+
+    # ----------------------------------------------------------------- plumbing
+    def _event(self, text: str) -> None:
+        self.events.append(f"[{self.sim_time_s:8.2f} s] {text}")
+        self.log(self.events[-1])
+
+    def _on_message(self, msg: Message) -> None:
+        if msg.get_type() != "LOCAL_POSITION_NED":
+            return
+        t = msg.time_boot_ms / 1000.0
+        if self._states and t <= self._states[-1][0]:
+            return  # repeated or reordered
+        vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+        if all(math.isfinite(v) for v in vals):
+            self._states.append((t, np.array(vals[:3], dtype=float), np.array(vals[3:], dtype=float)))
+
+    @property
+    def p(self) -> AutopilotProfile:
+        """The vehicle's profile (known after connect)."""
+        assert self.profile is not None
+        return self.profile
+
+    def _send_stream(self) -> None:
+        if self._stream is not None:
+            pos, vel = self._stream
+            self.link.send_local_setpoint(pos, vel)
+
+    def _service(self) -> None:
+        clock = self.sim_time_s if self.lockstep else time.monotonic()
+        if clock - self._last_hb_s >= 1.0:
+            self.link.send_gcs_heartbeat()
+            if not self.lockstep:
+                self.link.send_timesync()
+            self._last_hb_s = clock
+
+    def _keepalive(self) -> None:
+        """Realtime, while a command waits for its answer: the setpoint stream and heartbeats go on."""
+        now = time.monotonic()
+        if now - self._stream_sent_s >= self.cfg.dt_s:
+            self._send_stream()
+            self._stream_sent_s = now
+        self._service()
+
+    def step(self) -> None:
+        """One loop period: a lockstep advance (exactly once), or one period of the loop's own clock."""
+        if self.driver is not None:
+            driver = self.driver
+            while driver.in_flight:
+                if not driver.poll():
+                    self.link.wait(0.005)
+            driver.begin(self._dt_ms)
+            while not driver.poll():
+                self.link.wait(0.005)
+            self.sim_time_s = driver.t_ms.get(self.link.name, 0) / 1000.0
+        else:
+            sync = self.link.clock_sync
+            rate = sync.rate() if sync.ready and len(sync._samples) >= 2 else 1.0
+            due = self._clock_wall_s + self.cfg.dt_s / rate
+            while True:
+                now = time.monotonic()
+                if now >= due:
+                    break
+                self.link.wait(min(due - now, 0.005))
+            self._clock_wall_s = due if now - due < 0.5 else now
+            self.sim_time_s += self.cfg.dt_s
+        self._send_stream()
+        self._service()
+        self.link.check_alive()
+        self.supervisor.check()
+
+    def vehicle_now_s(self) -> float:
+        """The vehicle's clock now: lockstep exact; realtime from TIMESYNC (else the newest state's age)."""
+        if self.driver is not None:
+            return self.driver.t_ms.get(self.link.name, 0) / 1000.0
+        now = self.link.vehicle_time_s()
+        if now is not None:
+            return now
+        local = self.link.local
+        assert local is not None
+        return local.t_vehicle_s + (time.monotonic() - local.rx_mono_s)
+
+    def _wait(self, achieved: Callable[[], bool], timeout_s: float, what: str) -> None:
+        end = self.sim_time_s + timeout_s
+        while not achieved():
+            if self.sim_time_s >= end:
+                raise IdentifyError(f"{what} not within {timeout_s:g} s")
+            self.step()
+
+    def _judged(self, what: str, send: Callable[[], object], achieved: Callable[[], bool]) -> None:
+        """Send a command; a refusal or a lost ACK counts as success when the vehicle shows it done."""
+        try:
+            send()
+        except (CommandRefusedError, CommandTimeoutError) as exc:
+            with contextlib.suppress(IdentifyError):
+                self._wait(achieved, 2.0, what)
+            if not achieved():
+                raise IdentifyError(f"{what}: {exc}") from None
+            self._event(f"{what}: {exc}; the vehicle shows it done")
+
+    # ----------------------------------------------------------------- phases
+    def connect(self) -> None:
+        """Heartbeat, profile, telemetry rates, clock."""
+        if self.driver is not None:
+            self.driver.sync()
+        hb = self.link.connect(10.0, pump=self.step if self.lockstep else None)
+        self.profile = profile_for(hb.autopilot, hb.mav_type)
+        if not self.p.is_air:
+            raise IdentifyError(f"{self.link.endpoint} is a {self.p.key}: identify flies air vehicles only")
+        self._event(f"{self.p.key} sysid {hb.sysid} in {self.link.mode_name}")
+        rate = (
+            self.cfg.rate_hz
+            if self.lockstep
+            else min(max(2.0 * self.cfg.rate_hz, 50.0), self.p.max_stream_hz)
+        )
+        self.link.request_interval(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, rate)
+        self.link.request_interval(M.MAVLINK_MSG_ID_HEARTBEAT, 5.0, required=False)
+        for msg_id in (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE):
+            self.link.request_interval(msg_id, 2.0, required=False)
+        if self.p.ekf_status:
+            self.link.request_interval(M.MAVLINK_MSG_ID_EKF_STATUS_REPORT, 2.0, required=False)
+        for msg_id in self.p.slow_streams:
+            self.link.request_interval(msg_id, 2.0, required=False)
+        if not self.lockstep:
+            for _ in range(3):
+                self.link.send_timesync()
+
+    def _not_ready(self) -> list[str]:
+        link, missing = self.link, []
+        if link.local is None:
+            missing.append("no LOCAL_POSITION_NED yet")
+        if self.p.ekf_status and not link.ekf_has_position:
+            missing.append("EKF has no absolute position yet")
+        if link.sys_status is not None and link.sys_status.prearm_ok is False:
+            said = next((st for st in reversed(link.statustexts) if self.p.is_prearm_text(st.text)), None)
+            missing.append(f'pre-arm checks failing: "{said.text}"' if said else "pre-arm checks failing")
+        if not self.lockstep and not link.clock_sync.ready:
+            missing.append("no TIMESYNC answer yet")
+        return missing
+
+    def wait_ready(self) -> None:
+        """Until the autopilot is ready to arm for READY_HOLD_S in a row (progress every 5 s)."""
+        t0 = self.sim_time_s
+        since: float | None = None
+        next_progress = 5.0
+        while True:
+            why = self._not_ready()
+            since = None if why else (self.sim_time_s if since is None else since)
+            if since is not None and self.sim_time_s - since >= READY_HOLD_S:
+                return
+            elapsed = self.sim_time_s - t0
+            if elapsed >= next_progress:
+                self._event(f"waiting for the autopilot to be ready ({elapsed:.0f} s): {'; '.join(why)}")
+                if any("pre-arm" in w for w in why):
+                    self.link.run_prearm_checks()
+                next_progress += 5.0
+            if elapsed > self.cfg.ready_timeout_s:
+                raise IdentifyError(
+                    f"not ready to arm after {self.cfg.ready_timeout_s:g} s: {'; '.join(why)}"
+                )
+            self.step()
+
+    def _pos(self) -> FloatArray:
+        local = self.link.local
+        assert local is not None
+        return local.pos_ned_m.copy()
+
+    def take_off(self) -> FloatArray:
+        """Guided mode, arm, climb to the altitude and settle; returns the hover point (NED)."""
+        link, p = self.link, self.p
+        ground = self._pos()
+        alt = self.cfg.altitude_m
+        hover = np.array([ground[0], ground[1], ground[2] - alt])
+        if p.stream_before_guided:
+            self._stream = (ground.copy(), None)
+            for _ in range(max(int(1.0 / self.cfg.dt_s), 5)):
+                self.step()
+        mode = p.guided_mode
+        self.supervisor.allow_mode("vehicle", mode)
+        self._judged(f"mode {mode}", lambda: link.send_set_mode(mode), lambda: link.in_mode(mode))
+        self._wait(lambda: link.in_mode(mode), 3.0, f"heartbeat in mode {mode}")
+        self.supervisor.expect("vehicle", modes={mode})
+        self._judged(
+            "arming", lambda: link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0)), lambda: link.armed
+        )
+        self._wait(lambda: link.armed, 3.0, "armed heartbeat")
+        self.supervisor.expect("vehicle", armed=True)
+        if p.takeoff == "command":
+            self._stream = None  # ArduCopter: a target before the climb is done cancels the takeoff
+            self._judged(
+                f"takeoff to {alt:g} m",
+                lambda: link.takeoff(alt),
+                lambda: float(self._pos()[2]) < ground[2] - 0.3,
+            )
+        else:
+            self._stream = (hover.copy(), None)
+        self._event(f"armed in {link.mode_name}, climbing to {alt:g} m")
+        self._wait(
+            lambda: float(self._pos()[2]) <= hover[2] + max(0.3, 0.05 * alt),
+            self.cfg.start_timeout_s,
+            f"the climb to {alt:g} m",
+        )
+        self._stream = (hover.copy(), None)
+        t_calm: list[float] = []
+
+        def settled() -> bool:
+            local = link.local
+            assert local is not None
+            calm = float(np.linalg.norm(local.vel_ned_mps)) < SETTLE_SPEED_MPS
+            calm = calm and float(np.linalg.norm(local.pos_ned_m - hover)) < 0.3
+            if not calm:
+                t_calm.clear()
+            elif not t_calm:
+                t_calm.append(self.sim_time_s)
+            return bool(t_calm) and self.sim_time_s - t_calm[0] >= SETTLE_S
+
+        self._wait(settled, self.cfg.start_timeout_s, "settling at the hover point")
+        self._event(f"hovering at {np.round(hover, 2).tolist()} (NED)")
+        return hover
+
+    def fly_program(self, hover: FloatArray, segments: list[Segment]) -> Record:
+        """The excitation, one command per tick in the profile's setpoint form; the record."""
+        dt = self.cfg.dt_s
+        duration = program_duration_s(segments)
+        self._states.clear()
+        t_cmd: list[float] = []
+        cmds: list[FloatArray] = []
+        segs: list[int] = []
+        ref = hover.copy()
+        k = 0
+        self._event(f"identification program: {len(segments)} segments, {duration:.1f} s")
+        while True:
+            u, i = command_at(segments, k * dt)
+            if i >= len(segments):
+                break
+            if self.p.setpoint_form == "velocity":
+                self._stream = (None, u)
+            else:
+                ref = ref + u * dt
+                off = ref - self._pos()
+                dist = float(np.linalg.norm(off))
+                if dist > LEASH_M:
+                    ref = self._pos() + off * (LEASH_M / dist)
+                self._stream = (ref.copy(), u)
+            self._send_stream()
+            t_cmd.append(self.vehicle_now_s())
+            cmds.append(u)
+            segs.append(i)
+            self.step()
+            k += 1
+        self._stream = (
+            (None, np.zeros(3)) if self.p.setpoint_form == "velocity" else (self._pos(), np.zeros(3))
+        )
+        t_end = self.sim_time_s + BRAKE_S
+        while self.sim_time_s < t_end:
+            self.step()  # the last states of the program come in
+        st = [s for s in self._states if s[0] >= t_cmd[0] - 1.0]
+        return Record(
+            np.asarray(t_cmd, dtype=float),
+            np.asarray(cmds, dtype=float).reshape(-1, 3),
+            np.asarray(segs, dtype=np.int64),
+            np.array([s[0] for s in st]),
+            np.array([s[2] for s in st]).reshape(-1, 3),
+            np.array([s[1] for s in st]).reshape(-1, 3),
+            tuple(seg.kind for seg in segments),
+        )
+
+    def hold(self) -> None:
+        """Into the hold mode (best effort: a failure is logged)."""
+        self.supervisor.release()
+        link = self.link
+        try:
+            if link.local is not None:
+                link.send_local_setpoint(link.local.pos_ned_m, np.zeros(3))
+            mode = self.p.hold_mode
+            link.send_set_mode(mode)
+            self._wait(lambda: link.in_mode(mode), 3.0, f"mode {mode}")
+            self._event(f"holding in {link.mode_name}")
+        except Exception as exc:
+            self._event(f"could not switch to hold: {exc}")
+        finally:
+            self._stream = None
+
+    def land(self) -> bool:
+        """Land and wait until the vehicle is on the ground or disarmed; True if it was seen there."""
+        link = self.link
+        mode = LAND_MODES[self.p.flavour]
+        try:
+            link.send_set_mode(mode)
+            alt = float(-self._pos()[2]) if link.local is not None else self.cfg.altitude_m
+            self._wait(
+                lambda: (not link.armed) or link.landed_state == M.MAV_LANDED_STATE_ON_GROUND,
+                alt / 0.3 + 30.0,
+                "landing",
+            )
+            self._event(f"landed ({'disarmed' if not link.armed else 'on the ground'})")
+            return True
+        except (IdentifyError, LinkError) as exc:
+            self._event(f"landing not confirmed: {exc}")
+            return False
+
+    def run(self) -> IdentifyRun:
+        """Connect, take off, fly the program, hold, land; the record (raises IdentifyError / LinkError)."""
+        segments = excitation(self.cfg.speed_mps, turn_radius_m=self.cfg.turn_radius_m, climb=self.cfg.climb)
+        self.connect()
+        try:
+            self.wait_ready()
+            hover = self.take_off()
+            record = self.fly_program(hover, segments)
+        except BaseException:
+            if self.link.armed:
+                with contextlib.suppress(BaseException):
+                    self.hold()
+            raise
+        self.hold()
+        landed = self.land() if self.cfg.land else None
+        sync = self.link.clock_sync
+        rtt = sync.rtt_s
+        return IdentifyRun(
+            record=record,
+            profile=self.p.key,
+            setpoint_form=self.p.setpoint_form,
+            lockstep=self.lockstep,
+            events=self.events,
+            clock_rate=sync.rate() if sync.ready and not self.lockstep else None,
+            timesync_rtt_ms=None if rtt is None or self.lockstep else rtt * 1e3,
+            landed=landed,
+        )
+
+
+def identify_on(
+    url: str,
+    config: IdentifyConfig | None = None,
+    *,
+    lockstep: bool = False,
+    log: Callable[[str], None] = print,
+    signing_key: str | None = None,
+) -> IdentifyRun:
+    """Connect to the vehicle at ``url`` and fly the identification; the link is always closed."""
+    link = VehicleLink(url, name="vehicle", signing_key=signing_key)
+    try:
+        return IdentifyRunner(link, config, lockstep=lockstep, log=log).run()
+    finally:
+        link.close()
+
+
+def scenario_snippet(model: ClosedLoopModel) -> str:
+    """The ``[defender]`` keys of a scenario that make the ``predictive`` strategy plan on ``model``."""
+    lines = [f"model_lag_s = {model.lag_s:.4f}", f"model_delay_s = {model.delay_s:.4f}"]
+    if model.accel_max_mps2 is not None:
+        lines.append(f"model_accel_max_mps2 = {model.accel_max_mps2:.3f}")
+    if model.jerk_max_mps3 is not None:
+        lines.append(f"model_jerk_max_mps3 = {model.jerk_max_mps3:.3f}")
+    return "\n".join(lines)
+
+
+def identify_report(
+    run: IdentifyRun, result: FitResult, config: IdentifyConfig, *, url: str, source: str
+) -> dict[str, Any]:
+    """The identify JSON (docs/runner.md, "Identifying a vehicle": every key) with ``summary`` lines."""
+    m, e, lin = result.model, result.error, result.linear_error
+
+    def lim(v: float | None, unit: str) -> str:
+        return "none" if v is None else f"{v:.3g} {unit}"
+
+    summary = [
+        f"model: delay {m.delay_s * 1e3:.1f} ms, lag {m.lag_s * 1e3:.1f} ms, acceleration limit "
+        f"{lim(m.accel_max_mps2, 'm/s^2')}, jerk limit {lim(m.jerk_max_mps3, 'm/s^3')} "
+        f"(horizon delay + lag = {m.horizon_s * 1e3:.0f} ms)",
+        f"fit error: RMS {e.rms_mps:.4f} m/s, max {e.max_mps:.3f} m/s, fit {e.fit_percent:.1f} % over "
+        f"{e.samples} samples",
+    ]
+    summary += [
+        f"  {kind}: RMS {fe.rms_mps:.4f} m/s"
+        + ("" if not math.isfinite(fe.fit_percent) else f", fit {fe.fit_percent:.1f} %")
+        for kind, fe in result.per_kind.items()
+    ]
+    summary.append(
+        f"linear model (no limits): delay {result.linear_model.delay_s * 1e3:.1f} ms, lag "
+        f"{result.linear_model.lag_s * 1e3:.1f} ms, RMS {lin.rms_mps:.4f} m/s, fit {lin.fit_percent:.1f} %"
+    )
+    summary.append("scenario keys ([defender]) for the predictive strategy:")
+    summary += ["  " + line for line in scenario_snippet(m).splitlines()]
+    segments = excitation(config.speed_mps, turn_radius_m=config.turn_radius_m, climb=config.climb)
+    return {
+        "vehicle": {
+            "url": url,
+            "source": source,
+            "profile": run.profile,
+            "setpoint_form": run.setpoint_form,
+            "lockstep": run.lockstep,
+            "clock_rate": run.clock_rate,
+            "timesync_rtt_ms": run.timesync_rtt_ms,
+            "landed": run.landed,
+        },
+        "experiment": {
+            "speed_mps": config.speed_mps,
+            "altitude_m": config.altitude_m,
+            "rate_hz": config.rate_hz,
+            "turn_radius_m": config.turn_radius_m,
+            "climb": config.climb,
+            "duration_s": program_duration_s(segments),
+            "segments": [{"name": s.name, "kind": s.kind, "duration_s": s.duration_s} for s in segments],
+        },
+        **result.to_json(),
+        "scenario_toml": scenario_snippet(m),
+        "summary": summary,
+        "events": run.events,
+        "data": run.record.to_json(),
+    }
