@@ -31,10 +31,17 @@ from mission.experiments.store import ResultStore, write_csv
 DEFAULT_TRIALS = {("scale", "point"): 1, ("scale", "sim"): 3, ("compare", "point"): 1, ("compare", "sim"): 1}
 
 
-def _specs(which: str, model: str, trials: int, radii: list[float] | None) -> list[RunSpec]:
+def _specs(
+    which: str,
+    model: str,
+    trials: int,
+    radii: list[float] | None,
+    strategies: list[str] | None = None,
+    defender_strategy: str = "optimal",
+) -> list[RunSpec]:
     if which == "scale":
-        return scale.specs(model, list(radii) if radii else list(scale.RADII_M), trials)
-    return compare.specs(model, trials)
+        return scale.specs(model, list(radii) if radii else list(scale.RADII_M), trials, defender_strategy)
+    return compare.specs(model, trials, strategies=strategies)
 
 
 def run_specs(
@@ -143,20 +150,38 @@ def _md_table(rows: list[dict[str, Any]], columns: list[str]) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(which: str, model: str, store: ResultStore, elapsed_s: float, note: str = "") -> list[str]:
-    """Summary tables, plots and ``report.md`` from the rows stored so far."""
+def write_outputs(
+    which: str,
+    model: str,
+    store: ResultStore,
+    elapsed_s: float,
+    note: str = "",
+    strategies: list[str] | None = None,
+) -> list[str]:
+    """Summary tables, plots and ``report.md`` from the rows stored so far.
+
+    ``strategies`` (compare ``--strategies``): the defender strategies compared; with it the summary has
+    a row per configuration and strategy as well.
+    """
     out = store.dir
     rows = store.rows()
     failed = store.rows(status="failed")
+    strategy_cols: list[str] = []
     if which == "scale":
         table = scale.summary(rows)
         plots = scale.plot(rows, table, out, model) if rows else []
+        if any("strategy" in t for t in table):
+            strategy_cols = ["strategy", "R_m", "runs", "intruder_wins", "l_d_over_R_mean", "l_d_over_R_std",
+                             "minus_optimal_mean", "minus_optimal_std", "first_order_l_d_over_R"]  # fmt: skip
         cols = ["R_m", "runs", "intruder_wins", "l_d_over_R_mean", "l_d_over_R_std", "l_d_over_R_min",
                 "l_d_over_R_max", "first_order_l_d_over_R", "dyn_minus_fo_mean", "dyn_minus_fo_std", "t_final_s_mean", "wall_s_mean"]  # fmt: skip
         title = "Parametric analysis over scale (paper Figs. 7, 8)"
     else:
-        table = compare.summary(rows)
-        plots = compare.plot(table, out, model) if rows else []
+        table = compare.summary(rows, strategies)
+        plots = compare.plot(table, out, model, strategies) if rows else []
+        if strategies is not None:
+            strategy_cols = ["config", "strategy", "reading", "trials", "l_s_over_R_mean", "l_s_over_R_std",
+                             "minus_optimal_mean", "minus_optimal_std", "first_order_l_s_over_R", "defender_wins"]  # fmt: skip
         cols = ["config", "reading", "psi0_rad", "phi0_rad", "r0_over_R", "optimal_l_s_over_R_mean",
                 "baseline_l_s_over_R_mean", "optimal_first_order_l_s_over_R", "baseline_first_order_l_s_over_R",
                 "optimal_defender_wins", "baseline_defender_wins", "baseline_better", "first_order_baseline_better"]  # fmt: skip
@@ -174,7 +199,11 @@ def write_outputs(which: str, model: str, store: ResultStore, elapsed_s: float, 
     ]
     if note:
         lines += [note, ""]
-    lines += ["## Summary", "", _md_table(table, cols), ""]
+    if strategy_cols:
+        lines += ["## Summary", "", _md_table([t for t in table if "strategy" not in t], cols), ""]
+        lines += ["## Per strategy", "", _md_table([t for t in table if "strategy" in t], strategy_cols), ""]
+    else:
+        lines += ["## Summary", "", _md_table(table, cols), ""]
     for p in plots:
         lines += [f"![{p}]({p})", ""]
     if failed:
@@ -194,8 +223,13 @@ def experiment_main(
     rrd: bool,
     fdm: str = "native",
     wind: str = "",
+    strategies: list[str] | None = None,
+    defender_strategy: str = "optimal",
 ) -> int:
     """Run experiment ``which`` ("scale" or "compare") on ``model`` ("point" or "sim"); 0 if complete.
+
+    ``strategies``: the defender strategies of the comparison (default optimal, baseline);
+    ``defender_strategy``: the defender of the scale sweep (default optimal).
 
     Exit codes: 0 every run done, 1 some runs failed, 130 interrupted (what finished is kept: rerun the
     same command to resume), 2 bad arguments.
@@ -218,6 +252,23 @@ def experiment_main(
     if workers < 1:
         print(f"perimeter-mav experiment: --workers {workers}: must be >= 1", file=sys.stderr)
         return 2
+    from perimeter_mav.strategy import strategy_names
+
+    known = strategy_names("defender")
+    if strategies is not None:
+        bad = [n for n in strategies if n not in known] or ([] if strategies else ["(none)"])
+        if which != "compare" or bad or len(set(strategies)) != len(strategies):
+            why = (
+                "applies to the compare experiment only"
+                if which != "compare"
+                else f"defender strategies, comma-separated, each once, from {', '.join(known)}"
+            )
+            print(f"perimeter-mav experiment: --strategies {','.join(strategies)}: {why}", file=sys.stderr)
+            return 2
+    if defender_strategy != "optimal" and (which != "scale" or defender_strategy not in known):
+        why = "applies to the scale experiment only" if which != "scale" else f"one of {', '.join(known)}"
+        print(f"perimeter-mav experiment: --defender-strategy {defender_strategy}: {why}", file=sys.stderr)
+        return 2
     note = ""
     if model == "point" and (rrd or fdm != "native" or wind):
         note = "--rrd, --fdm and --wind apply to --model sim (the first-order game has no vehicles)"
@@ -231,13 +282,13 @@ def experiment_main(
             print(f"perimeter-mav experiment: --wind: {exc}", file=sys.stderr)
             return 2
     n_trials = trials if trials is not None else DEFAULT_TRIALS[(which, model)]
-    specs = _specs(which, model, n_trials, radii)
+    specs = _specs(which, model, n_trials, radii, strategies, defender_strategy)
     if model == "sim":
         specs = [dataclasses.replace(sp, fdm=fdm, wind=wind, rrd=rrd) for sp in specs]
     store = ResultStore(out_dir, which, model)
     t0 = time.monotonic()
     ok, failed, interrupted = run_specs(specs, store, workers=workers, desc=f"{which} ({model})")
-    files = write_outputs(which, model, store, time.monotonic() - t0, note)
+    files = write_outputs(which, model, store, time.monotonic() - t0, note, strategies)
     print(f"{which} ({model}): {ok} runs done now, {failed} failed, {len(store.done_keys() & {s.key for s in specs})}"
           f"/{len(specs)} complete; outputs in {out_dir}: {', '.join(files)}")  # fmt: skip
     if interrupted:
@@ -258,6 +309,10 @@ def _radii(text: str) -> list[float]:
     return values
 
 
+def _names(text: str) -> list[str]:
+    return [v for v in text.replace(" ", "").split(",") if v]
+
+
 def _cmd_experiment(args: argparse.Namespace) -> int:
     out = args.out or str(Path("results") / "experiments" / f"{args.which}-{args.model}")
     return experiment_main(
@@ -270,6 +325,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         rrd=args.rrd,
         fdm=args.fdm,
         wind=args.wind or "",
+        strategies=args.strategies,
+        defender_strategy=args.defender_strategy,
     )
 
 
@@ -321,6 +378,19 @@ def build_experiment_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--wind", metavar="SPEC", help="sim: wind for both vehicles, e.g. 'steady=3,0,0;turb=light;seed=7'"
+    )
+    p.add_argument(
+        "--strategies",
+        type=_names,
+        default=None,
+        metavar="LIST",
+        help="compare: defender strategies, e.g. optimal,baseline,predictive (default optimal,baseline)",
+    )
+    p.add_argument(
+        "--defender-strategy",
+        default="optimal",
+        metavar="NAME",
+        help="scale: the defender's strategy, e.g. predictive (default optimal)",
     )
     p.set_defaults(func=_cmd_experiment)
     return p

@@ -29,17 +29,21 @@ CONFIGS: dict[str, tuple[float, float, float]] = {
     "C6": (2.0, 0.15 * math.pi, 3.0),
     "C7": (2.5, 0.10 * math.pi, 3.0),
 }
-STRATEGIES = ("optimal", "baseline")
+STRATEGIES = ("optimal", "baseline")  # the default of --strategies
 
 
 def specs(
-    model: str, trials: int, configs: list[str] | None = None, readings: list[str] | None = None
+    model: str,
+    trials: int,
+    configs: list[str] | None = None,
+    readings: list[str] | None = None,
+    strategies: list[str] | None = None,
 ) -> list[RunSpec]:
     """Every run: configuration x strategy x reading x trial."""
     out = []
     for ci, cid in enumerate(configs or list(CONFIGS)):
         psi, phi, rr = CONFIGS[cid]
-        for strategy in STRATEGIES:
+        for strategy in strategies or list(STRATEGIES):
             for reading in readings or list(READINGS):
                 for k in range(trials):
                     out.append(
@@ -61,8 +65,65 @@ def specs(
     return out
 
 
-def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per configuration and reading: l_s / R of both strategies (mean, std), first order and winner."""
+def _mean_std(vals: list[float]) -> tuple[float | None, float | None]:
+    return (
+        statistics.fmean(vals) if vals else None,
+        statistics.stdev(vals) if len(vals) > 1 else (0.0 if vals else None),
+    )
+
+
+def strategy_rows(rows: list[dict[str, Any]], strategies: list[str]) -> list[dict[str, Any]]:
+    """One row per configuration, strategy and reading: l_s / R over the trials, beside first order.
+
+    ``minus_optimal_*``: the strategy's l_s / R minus the optimal defender's in the same trial (same seed,
+    same variation), over the trials both have.
+    """
+    by: dict[tuple[str, str, str], dict[int, dict[str, Any]]] = {}
+    for r in rows:
+        by.setdefault((r["config"], r["reading"], r["strategy"]), {})[int(r["trial"])] = r
+    out = []
+    for cid in sorted({k[0] for k in by}):
+        psi, phi, rr = CONFIGS.get(cid, (math.nan, math.nan, math.nan))
+        for strat in strategies:
+            for reading in [rd for rd in READINGS if (cid, rd, strat) in by]:
+                runs = by[(cid, reading, strat)]
+                vals = [float(r["l_s_over_R"]) for r in runs.values() if finite(r.get("l_s_over_R"))]
+                fo = [float(r["fo_l_s_over_R"]) for r in runs.values() if finite(r.get("fo_l_s_over_R"))]
+                opt = by.get((cid, reading, "optimal"), {})
+                diffs = [
+                    float(r["l_s_over_R"]) - float(opt[k]["l_s_over_R"])
+                    for k, r in runs.items()
+                    if k in opt and finite(r.get("l_s_over_R")) and finite(opt[k].get("l_s_over_R"))
+                ]
+                mean, std = _mean_std(vals)
+                dmean, dstd = _mean_std(diffs)
+                out.append(
+                    {
+                        "config": cid,
+                        "strategy": strat,
+                        "reading": reading,
+                        "trials": len(runs),
+                        "l_s_over_R_mean": mean,
+                        "l_s_over_R_std": std,
+                        "first_order_l_s_over_R": statistics.fmean(fo) if fo else None,
+                        "defender_wins": sum(r.get("winner") == "defender" for r in runs.values()),
+                        "minus_optimal_mean": dmean,
+                        "minus_optimal_std": dstd,
+                        "psi0_rad": psi,
+                        "phi0_rad": phi,
+                        "r0_over_R": rr,
+                    }
+                )
+    return out
+
+
+def summary(rows: list[dict[str, Any]], strategies: list[str] | None = None) -> list[dict[str, Any]]:
+    """Per configuration and reading: l_s / R of each strategy (mean, std), first order and winner.
+
+    ``strategies`` (``--strategies``; default optimal and baseline): with it, one more row per
+    configuration, strategy and reading follows (:func:`strategy_rows`).
+    """
+    chosen = list(strategies or STRATEGIES)
     groups: dict[tuple[str, str], dict[str, list[dict[str, Any]]]] = {}
     for r in rows:
         groups.setdefault((r["config"], r["reading"]), {}).setdefault(r["strategy"], []).append(r)
@@ -72,7 +133,7 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         rec: dict[str, Any] = {"config": cid, "reading": reading}
         psi, phi, rr = CONFIGS.get(cid, (math.nan, math.nan, math.nan))
         rec.update({"psi0_rad": psi, "phi0_rad": phi, "r0_over_R": rr})
-        for strat in STRATEGIES:
+        for strat in chosen:
             runs = g.get(strat, [])
             vals = [float(r["l_s_over_R"]) for r in runs if finite(r.get("l_s_over_R"))]
             fo = [float(r["fo_l_s_over_R"]) for r in runs if finite(r.get("fo_l_s_over_R"))]
@@ -83,16 +144,22 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 statistics.stdev(vals) if len(vals) > 1 else (0.0 if vals else None)
             )
             rec[f"{strat}_first_order_l_s_over_R"] = statistics.fmean(fo) if fo else None
-        a, b = rec["optimal_l_s_over_R_mean"], rec["baseline_l_s_over_R_mean"]
+        a, b = rec.get("optimal_l_s_over_R_mean"), rec.get("baseline_l_s_over_R_mean")
         rec["baseline_better"] = None if a is None or b is None else b > a
-        fa, fb = rec["optimal_first_order_l_s_over_R"], rec["baseline_first_order_l_s_over_R"]
+        fa, fb = rec.get("optimal_first_order_l_s_over_R"), rec.get("baseline_first_order_l_s_over_R")
         rec["first_order_baseline_better"] = None if fa is None or fb is None else fb > fa
         out.append(rec)
+    if strategies is not None:
+        out += strategy_rows(rows, chosen)
     return out
 
 
-def plot(table: list[dict[str, Any]], out_dir: Path, model: str) -> list[str]:
+def plot(
+    table: list[dict[str, Any]], out_dir: Path, model: str, strategies: list[str] | None = None
+) -> list[str]:
     """Grouped bars of l_s / R per configuration, one panel per reading (cf. paper Fig. 9)."""
+    chosen = list(strategies or STRATEGIES)
+    table = [t for t in table if "strategy" not in t]  # the per-configuration rows
     import matplotlib
 
     matplotlib.use("Agg")
@@ -105,21 +172,26 @@ def plot(table: list[dict[str, Any]], out_dir: Path, model: str) -> list[str]:
     for ax, rd in zip(axes[0], readings, strict=True):
         rows = [t for t in table if t["reading"] == rd]
         x = np.arange(len(rows))
-        w = 0.38
-        for i, strat in enumerate(STRATEGIES):
-            mean = [t[f"{strat}_l_s_over_R_mean"] or 0.0 for t in rows]
-            std = [t[f"{strat}_l_s_over_R_std"] or 0.0 for t in rows]
-            ax.bar(x + (i - 0.5) * w, mean, w, yerr=std, capsize=2, label=f"{strat} ({model})")
+        w = 0.76 / len(chosen)
+        for i, strat in enumerate(chosen):
+            off = (i - 0.5 * (len(chosen) - 1)) * w
+            mean = [t.get(f"{strat}_l_s_over_R_mean") or 0.0 for t in rows]
+            std = [t.get(f"{strat}_l_s_over_R_std") or 0.0 for t in rows]
+            ax.bar(x + off, mean, w, yerr=std, capsize=2, label=f"{strat} ({model})")
             if model != "point":
-                fo = [t[f"{strat}_first_order_l_s_over_R"] or math.nan for t in rows]
-                ax.plot(x + (i - 0.5) * w, fo, "k_", ms=14, mew=2, label="first order" if i == 0 else None)
+                fo = [t.get(f"{strat}_first_order_l_s_over_R") or math.nan for t in rows]
+                ax.plot(x + off, fo, "k_", ms=14 * w / 0.38, mew=2, label="first order" if i == 0 else None)
         ax.set_xticks(x, [t["config"] for t in rows])
         ax.set_ylabel("l_s / R")
         title = "defender first reaches the base" if rd == "defender_base" else "capture"
         ax.set_title(f"l_s at: {title}")
         ax.grid(axis="y", alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle("Comparative study of baseline and optimal strategy (cf. paper Fig. 9)")
+    fig.suptitle(
+        "Comparative study of baseline and optimal strategy (cf. paper Fig. 9)"
+        if strategies is None
+        else f"Comparative study of {', '.join(chosen)} defenders (cf. paper Fig. 9)"
+    )
     fig.tight_layout()
     path = out_dir / "ls_over_R_bars.png"
     fig.savefig(path, dpi=120)

@@ -8,6 +8,7 @@ control); ``sim`` the full stack on two lockstep ``perimeter-sim`` processes.
 
 from __future__ import annotations
 
+import json
 import math
 import signal
 import time
@@ -19,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from perimeter_mav.closedloop import POINT_MODEL, ClosedLoopModel
 from perimeter_mav.game.breaching import solve
 from perimeter_mav.game.pointgame import l_s_over_R
 from perimeter_mav.runner.game_runner import first_order_game
@@ -62,13 +64,27 @@ class RunSpec:
             f"|wind={self.wind}" if self.wind else ""
         )
         if self.experiment == "scale":
-            return f"scale|{self.model}|R={self.R_m:g}|trial={self.trial}{world}"
+            defender = "" if self.strategy == "optimal" else f"|defender={self.strategy}"
+            return f"scale|{self.model}|R={self.R_m:g}|trial={self.trial}{defender}{world}"
         return f"compare|{self.model}|{self.config}|{self.strategy}|{self.reading}|trial={self.trial}{world}"
 
 
 def base_scenario(experiment: str) -> Scenario:
     """The experiment's base scenario (``mission/scale.toml`` or ``mission/compare.toml``)."""
     return load_scenario(str(files("mission") / f"{experiment}.toml"))
+
+
+def defender_model(spec: RunSpec) -> ClosedLoopModel:
+    """The closed loop the ``predictive`` defender plans on in this run.
+
+    ``point``: the point particle's own (no lag: the optimal defender exactly); ``sim``: perimeter-sim's
+    quadrotor on the run's flight dynamics, as ``perimeter-mav identify`` fitted it
+    (``mission/models/perimeter-sim-FDM.json``).
+    """
+    if spec.model == "point":
+        return POINT_MODEL
+    text = (files("mission") / "models" / f"perimeter-sim-{spec.fdm}.json").read_text(encoding="utf-8")
+    return ClosedLoopModel.from_json(json.loads(text)["model"])
 
 
 def scenario_for(spec: RunSpec) -> Scenario:
@@ -83,6 +99,8 @@ def scenario_for(spec: RunSpec) -> Scenario:
         r0_m=spec.r0_m,
         defender_strategy=spec.strategy,
     )
+    if spec.strategy == "predictive":
+        s = s.with_defender_model(defender_model(spec))
     if spec.experiment == "compare":
         terminal, l_s_event = READINGS[spec.reading]
         s = replace(s, terminal=terminal, l_s_event=l_s_event)  # type: ignore[arg-type]
@@ -125,7 +143,7 @@ def play_point(s: Scenario, *, record: bool) -> tuple[dict[str, Any], dict[str, 
 
 def _scenario_columns(s: Scenario) -> dict[str, Any]:
     d = s.to_json()
-    keep = (
+    keep: tuple[str, ...] = (
         "R_m",
         "psi0_rad",
         "phi0_rad",
@@ -143,6 +161,8 @@ def _scenario_columns(s: Scenario) -> dict[str, Any]:
         "l_s_event",
         "max_game_time_s",
     )
+    if s.defender_strategy == "predictive":
+        keep += ("model_lag_s", "model_delay_s", "model_accel_max_mps2", "model_jerk_max_mps3")
     return {f"scn_{k}": d[k] for k in keep}
 
 

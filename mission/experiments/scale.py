@@ -33,8 +33,8 @@ def seed_of(R_m: float, trial: int) -> int:
     return round(R_m * 1000) * 100 + trial
 
 
-def specs(model: str, radii: list[float], trials: int) -> list[RunSpec]:
-    """Every run of the sweep (trial 0 of Fig. 8's radii records trajectories)."""
+def specs(model: str, radii: list[float], trials: int, strategy: str = "optimal") -> list[RunSpec]:
+    """Every run of the sweep (trial 0 of Fig. 8's radii records trajectories); ``strategy``: the defender's."""
     out = []
     for R in radii:
         for k in range(trials):
@@ -47,7 +47,8 @@ def specs(model: str, radii: list[float], trials: int) -> list[RunSpec]:
                     phi0_rad=PHI0_RAD,
                     r0_m=R0_OVER_R * float(R),
                     trial=k,
-                    seed=seed_of(float(R), k),
+                    seed=seed_of(float(R), k),  # the same for every defender strategy: paired trials
+                    strategy=strategy,
                     record_traj=k == 0 and any(abs(R - r) < 1e-9 for r in TRAJ_RADII_M),
                     vary=model == "sim",
                 )
@@ -55,8 +56,46 @@ def specs(model: str, radii: list[float], trials: int) -> list[RunSpec]:
     return out
 
 
+def _strategy(row: dict[str, Any]) -> str:
+    return str(row.get("strategy") or "optimal")
+
+
 def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Mean, standard deviation, extremes of l_d / R per radius, with the first-order value."""
+    """Mean, standard deviation, extremes of l_d / R per radius, with the first-order value.
+
+    With runs of more than the optimal defender in the store (``--defender-strategy``), one row per
+    strategy and radius, with a ``strategy`` column and ``minus_optimal_*``: the strategy's l_d / R minus
+    the optimal defender's in the same trial (same seed and variation).
+    """
+    strategies = sorted({_strategy(r) for r in rows}, key=lambda n: (n != "optimal", n))
+    several = strategies != ["optimal"] and bool(rows)
+    out = []
+    opt_by = {(float(r["R_m"]), int(r["trial"])): r for r in rows if _strategy(r) == "optimal"}
+    for strat in strategies:
+        for rec in _summary_of([r for r in rows if _strategy(r) == strat]):
+            if several:
+                diffs = [
+                    float(r["l_d_over_R"]) - float(opt_by[(rec["R_m"], int(r["trial"]))]["l_d_over_R"])
+                    for r in rows
+                    if _strategy(r) == strat
+                    and float(r["R_m"]) == rec["R_m"]
+                    and (rec["R_m"], int(r["trial"])) in opt_by
+                    and finite(r.get("l_d_over_R"))
+                    and finite(opt_by[(rec["R_m"], int(r["trial"]))].get("l_d_over_R"))
+                ]
+                rec = {
+                    "strategy": strat,
+                    **rec,
+                    "minus_optimal_mean": statistics.fmean(diffs) if diffs else None,
+                    "minus_optimal_std": statistics.stdev(diffs)
+                    if len(diffs) > 1
+                    else (0.0 if diffs else None),
+                }
+            out.append(rec)
+    return out
+
+
+def _summary_of(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     by_R: dict[float, list[dict[str, Any]]] = {}
     for r in rows:
         by_R.setdefault(float(r["R_m"]), []).append(r)
@@ -102,15 +141,22 @@ def plot(rows: list[dict[str, Any]], table: list[dict[str, Any]], out_dir: Path,
 
     written = []
     good = [t for t in table if t["l_d_over_R_mean"] is not None]
+    curves: dict[str, list[dict[str, Any]]] = {}
+    for t in good:
+        curves.setdefault(str(t.get("strategy", "")), []).append(t)
     if good:
-        R = np.array([t["R_m"] for t in good])
-        mean = np.array([t["l_d_over_R_mean"] for t in good])
-        std = np.array([t["l_d_over_R_std"] for t in good])
         ref = next(
             (t["first_order_l_d_over_R"] for t in good if t["first_order_l_d_over_R"] is not None), None
         )
         fig, ax = plt.subplots(figsize=(7.0, 4.2))
-        ax.errorbar(R, mean, yerr=std, fmt="o-", ms=4, capsize=3, label=f"{model} model (mean ± std)")
+        small_curves = []
+        for name, rows_of in curves.items():
+            R = np.array([t["R_m"] for t in rows_of])
+            mean = np.array([t["l_d_over_R_mean"] for t in rows_of])
+            std = np.array([t["l_d_over_R_std"] for t in rows_of])
+            label = f"{model} model (mean ± std)" if not name else f"{name} defender, {model} (mean ± std)"
+            ax.errorbar(R, mean, yerr=std, fmt="o-", ms=4, capsize=3, label=label)
+            small_curves.append((R, mean, std))
         if ref is not None:
             ax.axhline(ref, color="k", ls="--", lw=1, label=f"first-order value {ref:.4f}")
         ax.set_xlabel("hemisphere radius R (m)")
@@ -118,10 +164,13 @@ def plot(rows: list[dict[str, Any]], table: list[dict[str, Any]], out_dir: Path,
         ax.set_title("Parametric analysis over scale (cf. paper Fig. 7)")
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right")
+        R = small_curves[0][0]
         small = R <= 50.0
         if small.sum() >= 2:
             ins = ax.inset_axes((0.42, 0.3, 0.33, 0.36))
-            ins.errorbar(R[small], mean[small], yerr=std[small], fmt="o-", ms=3, capsize=2)
+            for Rc, mc, sc in small_curves:
+                sm = Rc <= 50.0
+                ins.errorbar(Rc[sm], mc[sm], yerr=sc[sm], fmt="o-", ms=3, capsize=2)
             if ref is not None:
                 ins.axhline(ref, color="k", ls="--", lw=1)
             ins.set_title("3 <= R <= 50 m", fontsize=8)
@@ -132,10 +181,14 @@ def plot(rows: list[dict[str, Any]], table: list[dict[str, Any]], out_dir: Path,
         fig.savefig(path, dpi=130)
         plt.close(fig)
         written.append(path.name)
-    # Fig. 8
+    # Fig. 8 (of the optimal defender's runs when there are several strategies)
+    present = {_strategy(r) for r in rows}
+    fig8 = "optimal" if "optimal" in present or not present else sorted(present)[0]
     available = []
     for Rt in TRAJ_RADII_M:
-        match = [r for r in rows if abs(float(r["R_m"]) - Rt) < 1e-9 and r["trial"] == 0]
+        match = [
+            r for r in rows if abs(float(r["R_m"]) - Rt) < 1e-9 and r["trial"] == 0 and _strategy(r) == fig8
+        ]
         f = out_dir / "traj" / f"{traj_name(match[0]['key'])}.npz" if match else None
         if f is not None and f.exists():
             available.append((Rt, f))

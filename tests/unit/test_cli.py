@@ -50,6 +50,9 @@ def test_solve_human_output_and_vd():
         (["identify", "--vehicle", "udpout:127.0.0.1:9", "--speedup", "2"], "--speedup applies"),
         (["identify", "--vehicle", "udpout:127.0.0.1:9", "--speed", "0"], "speed_mps"),
         (["identify", "--sitl", "px4", "--lockstep"], "--lockstep is perimeter-sim's"),
+        (["experiment", "scale", "--strategies", "optimal,predictive"], "compare experiment only"),
+        (["experiment", "compare", "--strategies", "optimal,greedy"], "each once, from baseline"),
+        (["experiment", "compare", "--defender-strategy", "predictive"], "scale experiment only"),
     ],
 )
 def test_bad_arguments_one_line_exit_2_no_traceback(args, needle):

@@ -172,3 +172,62 @@ def test_parser_flags() -> None:
         )
         == 2
     )
+
+
+def test_compare_point_with_the_predictive_defender(tmp_path: Path) -> None:
+    out = tmp_path / "compare3"
+    rc = experiment_main("compare", model="point", trials=None, radii=None, workers=1, out_dir=str(out),
+                         rrd=False, strategies=["optimal", "baseline", "predictive"])  # fmt: skip
+    assert rc == 0
+    rows = json.loads((out / "results.json").read_text())
+    assert len(rows) == len(compare.CONFIGS) * 3 * 2
+    by = {(r["config"], r["strategy"], r["reading"]): r for r in rows}
+    for (cid, strat, reading), r in by.items():
+        if strat == "predictive":  # the point particle's own model has no lag: exactly the optimal defender
+            opt = by[(cid, "optimal", reading)]
+            assert r["l_s_over_R"] == opt["l_s_over_R"] and r["t_final_s"] == opt["t_final_s"]
+            assert r["scn_model_lag_s"] == 0.0 and r["scn_model_delay_s"] == 0.0
+    summary = _csv(out / "summary.csv")
+    per = [s for s in summary if s.get("strategy")]
+    assert len(per) == len(compare.CONFIGS) * 3 * 2
+    for col in ("config", "strategy", "l_s_over_R_mean", "l_s_over_R_std", "trials"):
+        assert all(s[col] != "" for s in per), col
+    assert {s["minus_optimal_mean"] for s in per if s["strategy"] == "predictive"} == {"0.0"}
+    # the default summary is today's: one row per configuration and reading, no strategy rows
+    out2 = tmp_path / "compare2"
+    assert experiment_main("compare", model="point", trials=None, radii=None, workers=1, out_dir=str(out2),
+                           rrd=False) == 0  # fmt: skip
+    default = _csv(out2 / "summary.csv")
+    assert len(default) == 14 and "strategy" not in default[0] and "predictive_runs" not in default[0]
+
+
+def test_scale_point_with_the_predictive_defender_resumes_beside_the_optimal(tmp_path: Path) -> None:
+    out = tmp_path / "scale"
+    radii = [3.0, 10.0]
+    kw = {"model": "point", "trials": None, "radii": radii, "workers": 1, "out_dir": str(out), "rrd": False}
+    assert experiment_main("scale", **kw) == 0
+    default_summary = (out / "summary.csv").read_text()
+    assert "strategy" not in default_summary.splitlines()[0]
+    assert experiment_main("scale", defender_strategy="predictive", **kw) == 0
+    rows = json.loads((out / "results.json").read_text())
+    keys = sorted(r["key"] for r in rows)
+    assert keys == ["scale|point|R=10|trial=0", "scale|point|R=10|trial=0|defender=predictive",
+                    "scale|point|R=3|trial=0", "scale|point|R=3|trial=0|defender=predictive"]  # fmt: skip
+    before = (out / "results.jsonl").read_text()
+    assert experiment_main("scale", defender_strategy="predictive", **kw) == 0  # resume: nothing to do
+    assert (out / "results.jsonl").read_text() == before
+    summary = json.loads((out / "summary.json").read_text())
+    assert [(s["strategy"], s["R_m"]) for s in summary] == [
+        ("optimal", 3.0), ("optimal", 10.0), ("predictive", 3.0), ("predictive", 10.0)]  # fmt: skip
+    for s in summary:
+        assert s["intruder_wins"] == 1 and s["minus_optimal_mean"] == 0.0
+
+
+def test_strategy_flags_parse() -> None:
+    p = argparse.ArgumentParser(prog="perimeter-mav")
+    sub = p.add_subparsers(dest="command", required=True)
+    build_experiment_parser(sub)
+    a = p.parse_args(["experiment", "compare", "--strategies", "optimal,baseline,predictive"])
+    assert a.strategies == ["optimal", "baseline", "predictive"] and a.defender_strategy == "optimal"
+    b = p.parse_args(["experiment", "scale", "--defender-strategy", "predictive"])
+    assert b.defender_strategy == "predictive" and b.strategies is None
