@@ -28,7 +28,8 @@ from mission.experiments import compare, scale
 from mission.experiments.runs import RunSpec, execute, worker_init
 from mission.experiments.store import ResultStore, write_csv
 
-DEFAULT_TRIALS = {("scale", "point"): 1, ("scale", "sim"): 3, ("compare", "point"): 1, ("compare", "sim"): 1}
+DEFAULT_TRIALS = {("scale", "point"): 1, ("scale", "sim"): 3, ("compare", "point"): 1, ("compare", "sim"): 1,
+                  ("scale", "sitl"): 1, ("compare", "sitl"): 1}  # fmt: skip
 
 
 def _specs(
@@ -225,6 +226,8 @@ def experiment_main(
     wind: str = "",
     strategies: list[str] | None = None,
     defender_strategy: str = "optimal",
+    sitl_dir: str = "",
+    speedup: float = 5.0,
 ) -> int:
     """Run experiment ``which`` ("scale" or "compare") on ``model`` ("point" or "sim"); 0 if complete.
 
@@ -237,9 +240,19 @@ def experiment_main(
     if which not in ("scale", "compare"):
         print(f"perimeter-mav experiment: unknown experiment {which!r}: scale or compare", file=sys.stderr)
         return 2
-    if model not in ("point", "sim"):
-        print(f"perimeter-mav experiment: --model {model!r}: point or sim", file=sys.stderr)
+    if model not in ("point", "sim", "sitl"):
+        print(f"perimeter-mav experiment: --model {model!r}: point, sim or sitl", file=sys.stderr)
         return 2
+    if model == "sitl":
+        sitl_dir = sitl_dir or os.environ.get("PMAV_ARDUPILOT_SITL", "")
+        if not sitl_dir:
+            print("perimeter-mav experiment: --model sitl needs --sitl-dir PATH (an ArduPilot build) "
+                  "or PMAV_ARDUPILOT_SITL", file=sys.stderr)  # fmt: skip
+            return 2
+        if not (speedup > 0 and speedup <= 20) or rrd or fdm != "native" or wind:
+            print("perimeter-mav experiment: --model sitl: --speedup in (0, 20]; --rrd, --fdm and --wind "
+                  "are perimeter-sim's", file=sys.stderr)  # fmt: skip
+            return 2
     if trials is not None and trials < 1:
         print(f"perimeter-mav experiment: --trials {trials}: must be >= 1", file=sys.stderr)
         return 2
@@ -285,6 +298,8 @@ def experiment_main(
     specs = _specs(which, model, n_trials, radii, strategies, defender_strategy)
     if model == "sim":
         specs = [dataclasses.replace(sp, fdm=fdm, wind=wind, rrd=rrd) for sp in specs]
+    elif model == "sitl":
+        specs = [dataclasses.replace(sp, sitl_dir=sitl_dir, speedup=speedup, vary=False) for sp in specs]
     store = ResultStore(out_dir, which, model)
     t0 = time.monotonic()
     ok, failed, interrupted = run_specs(specs, store, workers=workers, desc=f"{which} ({model})")
@@ -327,6 +342,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         wind=args.wind or "",
         strategies=args.strategies,
         defender_strategy=args.defender_strategy,
+        sitl_dir=args.sitl_dir or "",
+        speedup=args.speedup,
     )
 
 
@@ -344,7 +361,12 @@ def build_experiment_parser(subparsers: Any) -> argparse.ArgumentParser:
         allow_abbrev=False,
     )
     p.add_argument("which", choices=["scale", "compare"], help="which experiment")
-    p.add_argument("--model", choices=["point", "sim"], default="point", help="world model (default point)")
+    p.add_argument(
+        "--model",
+        choices=["point", "sim", "sitl"],
+        default="point",
+        help="world model (default point; sitl: real ArduPilot SITL, --sitl-dir)",
+    )
     p.add_argument(
         "--trials",
         type=int,
@@ -379,6 +401,10 @@ def build_experiment_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--wind", metavar="SPEC", help="sim: wind for both vehicles, e.g. 'steady=3,0,0;turb=light;seed=7'"
     )
+    p.add_argument(
+        "--sitl-dir", metavar="PATH", help="sitl: the ArduPilot build (default PMAV_ARDUPILOT_SITL)"
+    )
+    p.add_argument("--speedup", type=float, default=5.0, help="sitl: SITL speed-up (default 5)")
     p.add_argument(
         "--strategies",
         type=_names,

@@ -3,7 +3,8 @@
 A :class:`RunSpec` is everything one run needs, picklable for the worker processes; :func:`execute` turns
 it into one flat result-table row (scenario fields, seed, variation, every metric, the first-order
 reference, wall time). ``point`` is the first-order game of the game core (point particles, perfect
-control); ``sim`` the full stack on two lockstep ``perimeter-sim`` processes.
+control); ``sim`` the full stack on two lockstep ``perimeter-sim`` processes; ``sitl`` the same game on real
+ArduPilot SITL (ArduCopter and Rover from a build, realtime, nominal: no seeded variation).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 from perimeter_mav.closedloop import POINT_MODEL, ClosedLoopModel
 from perimeter_mav.game.breaching import solve
 from perimeter_mav.game.pointgame import l_s_over_R
+from perimeter_mav.records import GameResult
 from perimeter_mav.runner.game_runner import first_order_game
 from perimeter_mav.scenario import Scenario, load_scenario, validate
 from perimeter_mav.telemetry import TeeRecorder, record_result
@@ -56,6 +58,8 @@ class RunSpec:
     fdm: str = "native"  # sim: the defender's flight-dynamics backend ("native" | "jsbsim")
     wind: str = ""  # sim: perimeter-sim --wind spec ("" = calm)
     rrd: bool = False  # sim: save a Rerun recording of the run under OUT/rrd/
+    sitl_dir: str = ""  # sitl: the ArduPilot build the vehicles are started from
+    speedup: float = 1.0  # sitl: realtime speed-up of the SITL vehicles
 
     @property
     def key(self) -> str:
@@ -63,6 +67,8 @@ class RunSpec:
         world = ("" if self.fdm == "native" else f"|fdm={self.fdm}") + (
             f"|wind={self.wind}" if self.wind else ""
         )
+        if self.model == "sitl":
+            world += f"|x{self.speedup:g}"
         if self.experiment == "scale":
             defender = "" if self.strategy == "optimal" else f"|defender={self.strategy}"
             return f"scale|{self.model}|R={self.R_m:g}|trial={self.trial}{defender}{world}"
@@ -79,11 +85,18 @@ def defender_model(spec: RunSpec) -> ClosedLoopModel:
 
     ``point``: the point particle's own (no lag: the optimal defender exactly); ``sim``: perimeter-sim's
     quadrotor on the run's flight dynamics, as ``perimeter-mav identify`` fitted it
-    (``mission/models/perimeter-sim-FDM.json``).
+    (``mission/models/perimeter-sim-FDM.json``); ``sitl``: ArduCopter SITL's
+    (``mission/models/ardupilot-copter-sitl-xS.json``, S the speed-up it was identified at).
     """
     if spec.model == "point":
         return POINT_MODEL
-    text = (files("mission") / "models" / f"perimeter-sim-{spec.fdm}.json").read_text(encoding="utf-8")
+    models = files("mission") / "models"
+    if spec.model == "sitl":  # identified at the run's speed-up where there is such a model, else at x1
+        path = models / f"ardupilot-copter-sitl-x{spec.speedup:g}.json"
+        path = path if path.is_file() else models / "ardupilot-copter-sitl-x1.json"
+    else:
+        path = models / f"perimeter-sim-{spec.fdm}.json"
+    text = path.read_text(encoding="utf-8")
     return ClosedLoopModel.from_json(json.loads(text)["model"])
 
 
@@ -202,7 +215,7 @@ def execute(spec: RunSpec, out_dir: str) -> dict[str, Any]:
                 run_sim_varied,
             )
 
-            v = draw_variation(spec.seed, VariationModel() if spec.vary else None)
+            v = draw_variation(spec.seed, VariationModel() if spec.vary and spec.model == "sim" else None)
             sv = apply_variation(s, v)
             row.update(_scenario_columns(sv))
             row.update(v.flat())
@@ -226,7 +239,10 @@ def execute(spec: RunSpec, out_dir: str) -> dict[str, Any]:
                 )
             fan = TeeRecorder(*recorders) if recorders else None
             try:
-                result = run_sim_varied(sv, v, recorder=fan, fdm=spec.fdm, wind=spec.wind)
+                if spec.model == "sitl":
+                    result = run_sitl(sv, spec, recorder=fan)
+                else:
+                    result = run_sim_varied(sv, v, recorder=fan, fdm=spec.fdm, wind=spec.wind)
                 if fan is not None:
                     record_result(fan, result)
             finally:
@@ -275,6 +291,16 @@ def execute(spec: RunSpec, out_dir: str) -> dict[str, Any]:
         _BUSY = False
     row["wall_s"] = time.monotonic() - t0
     return row
+
+
+def run_sitl(s: Scenario, spec: RunSpec, *, recorder: Any = None) -> GameResult:
+    """The nominal game on real ArduPilot SITL (ArduCopter defender, Rover intruder), realtime."""
+    from perimeter_mav.runner.demo import run_sitl_game
+
+    return run_sitl_game(
+        s, autopilot="ardupilot", sitl_dir=spec.sitl_dir, speedup=spec.speedup, recorder=recorder,
+        log=lambda _m: None, warn=lambda _m: None,
+    )  # fmt: skip
 
 
 def _on_sigint(signum: int, frame: object) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -231,3 +232,21 @@ def test_strategy_flags_parse() -> None:
     assert a.strategies == ["optimal", "baseline", "predictive"] and a.defender_strategy == "optimal"
     b = p.parse_args(["experiment", "scale", "--defender-strategy", "predictive"])
     assert b.defender_strategy == "predictive" and b.strategies is None
+
+
+def test_sitl_world_needs_a_build_and_plans_on_ardupilots_model(monkeypatch) -> None:
+    from mission.experiments.runs import defender_model
+
+    monkeypatch.delenv("PMAV_ARDUPILOT_SITL", raising=False)
+    kw = {"trials": None, "radii": None, "workers": 1, "out_dir": "/tmp/never-written", "rrd": False}
+    assert experiment_main("compare", model="sitl", **kw) == 2  # no build named
+    assert experiment_main("compare", model="sitl", sitl_dir="/x", fdm="jsbsim", **kw) == 2
+    spec = compare.specs("sitl", 1, configs=["C4"], readings=["capture"], strategies=["predictive"])[0]
+    spec = dataclasses.replace(spec, speedup=5.0, sitl_dir="/x")
+    assert spec.key == "compare|sitl|C4|predictive|capture|trial=0|x5"
+    assert not spec.vary  # real SITL runs are nominal
+    slow = defender_model(spec)
+    fast = defender_model(dataclasses.replace(spec, model="sim"))
+    assert slow.horizon_s > 2 * fast.horizon_s > 0.2  # ArduCopter's loop is slower than perimeter-sim's
+    x3 = defender_model(dataclasses.replace(spec, speedup=3.0))  # no model identified at x3: the x1 one
+    assert x3 == defender_model(dataclasses.replace(spec, speedup=1.0)) != slow
