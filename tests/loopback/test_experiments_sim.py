@@ -59,3 +59,21 @@ def test_compare_sim_one_configuration(tmp_path: Path) -> None:
             r["fo_l_s_over_R"],
         )
     assert (out / "ls_over_R_bars.png").exists() and (out / "summary.csv").exists()
+
+
+def test_predictive_defender_ends_the_swing_near_the_base(tmp_path: Path) -> None:
+    """C4, full stack, nominal: the optimal defender swings about the intruder's azimuth near the base
+    (reaching it ~2.9 s after first order, docs/experiments.md); the predictive one, planning on the
+    identified closed loop, reaches it within 0.5 s of first order and with the larger l_s."""
+    store = ResultStore(tmp_path / "c4", "compare", "sim")
+    specs = compare.specs(
+        "sim", 1, configs=["C4"], readings=["defender_base"], strategies=["optimal", "predictive"]
+    )
+    assert run_specs(specs, store, workers=2, desc="compare (sim, C4)") == (2, 0, False)
+    by = {r["strategy"]: r for r in store.rows()}
+    opt, pred = by["optimal"], by["predictive"]
+    assert pred["scn_model_lag_s"] > 0.05 and pred["scn_model_delay_s"] > 0.0  # the sim's identified model
+    assert pred["fo_t_defender_base_s"] == opt["fo_t_defender_base_s"]  # same first-order reference
+    assert pred["t_defender_base_s"] - pred["fo_t_defender_base_s"] < 0.5
+    assert opt["t_defender_base_s"] - opt["fo_t_defender_base_s"] > 1.5
+    assert pred["l_s_over_R"] > opt["l_s_over_R"] + 0.05
