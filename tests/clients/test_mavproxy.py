@@ -1,88 +1,23 @@
 """MAVProxy (pip ``mavproxy``) flies the simulated ArduPilot Copter and PX4 quad, driven through stdin.
 
 ``--cmd`` lines run before the first heartbeat (see ECOSYSTEM-NOTES), so the test writes commands to
-MAVProxy's stdin once it reports the vehicle online. MAVProxy runs in its own process group, which is
-killed at the end. Where the vehicle went is checked from the vehicle's own telemetry (``--out`` to a
-listener of the test), not from MAVProxy's console.
+MAVProxy's stdin once it reports the vehicle online (``tests/clients/mavproxy_proc.py``). MAVProxy runs in
+its own process group, which is killed at the end. Where the vehicle went is checked from the vehicle's own
+telemetry (``--out`` to a listener of the test), not from MAVProxy's console.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
-import shutil
-import signal
 import socket
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from tests.conftest import free_udp_port, stop_process_group
+from tests.clients.mavproxy_proc import MAVPROXY, MavProxy
+from tests.conftest import free_udp_port
 
 pytestmark = [pytest.mark.clients, pytest.mark.loopback]
-
-MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent)) or shutil.which("mavproxy.py")
-
-
-class MavProxy:
-    """A MAVProxy process whose console is fed through stdin and read without blocking."""
-
-    def __init__(self, master: str, cwd: Path):
-        assert MAVPROXY is not None
-        self.proc = subprocess.Popen(
-            [sys.executable, MAVPROXY, f"--master={master}", "--no-state"],
-            cwd=cwd,
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            start_new_session=True,
-        )
-        assert self.proc.stdout is not None
-        os.set_blocking(self.proc.stdout.fileno(), False)
-        self.output = ""
-
-    def read(self) -> str:
-        """Console output so far."""
-        try:
-            chunk = self.proc.stdout.read()  # type: ignore[union-attr]
-        except (TypeError, OSError):
-            chunk = None
-        if chunk:
-            self.output += chunk
-        return self.output
-
-    def send(self, line: str) -> None:
-        """Type one console command."""
-        self.proc.stdin.write(line + "\n")  # type: ignore[union-attr]
-        self.proc.stdin.flush()  # type: ignore[union-attr]
-
-    def wait_for(self, text: str, timeout_s: float) -> None:
-        """Wait until ``text`` appears on the console."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if text in self.read():
-                return
-            time.sleep(0.05)
-        raise AssertionError(f"MAVProxy never printed {text!r}; output:\n{self.output[-3000:]}")
-
-    def stop(self) -> None:
-        """Kill the whole process group."""
-        if self.proc.poll() is None:
-            try:
-                os.killpg(self.proc.pid, signal.SIGINT)
-                self.proc.wait(1.0)
-            except (ProcessLookupError, subprocess.TimeoutExpired):
-                pass
-        stop_process_group(self.proc, timeout_s=2.0)
-        for stream in (self.proc.stdin, self.proc.stdout):
-            if stream is not None:
-                with contextlib.suppress(OSError):
-                    stream.close()
 
 
 class Listener:

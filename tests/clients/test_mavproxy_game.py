@@ -1,0 +1,153 @@
+"""MAVProxy as a ground station while the runner plays a game: real processes, real UDP, the real CLI.
+
+Stream rates are per link (docs/sim-mavlink.md, "Ports and peers"): MAVProxy on a vehicle's ``--out`` port
+asks for its own rates (REQUEST_DATA_STREAM ALL at its ``streamrate``) and gets them on its link, while the
+runner's link keeps the rates the runner asked for. The test makes MAVProxy ask again in the middle of the
+game (``set streamrate 5``: MAVProxy re-sends its requests when the setting changes), which is the moment a
+vehicle that keeps rates per vehicle would slow the runner's positions to 5 Hz.
+
+The runner's loop ticks on its own clock, so what such a vehicle costs the game is the freshness of the
+states it decides on, and the test asserts both: the loop's rate and tick count, and the median state age.
+With perimeter-sim's schedules made global again (one schedule for every peer) the loop still ticks at
+20 Hz but the median age rises from about 20 ms to about 120 ms and the test fails.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+
+from perimeter_mav.runner.demo import sim_homes
+from perimeter_mav.runner.processes import sim_pair
+from perimeter_mav.scenario import load_scenario
+from tests.clients.mavproxy_proc import MAVPROXY, MavProxy
+from tests.conftest import free_udp_port
+
+pytestmark = [
+    pytest.mark.clients,
+    pytest.mark.loopback,
+    pytest.mark.skipif(MAVPROXY is None, reason="mavproxy not installed"),
+]
+REPO = Path(__file__).resolve().parents[2]
+SPEEDUP = 2.0
+RATE_HZ = 20.0  # the scenario's loop rate
+
+
+def small_scenario(tmp_path: Path) -> Path:
+    """The demo's game at R = 3 m (about 5 s of game)."""
+    text = (REPO / "mission" / "demo.toml").read_text()
+    text = text.replace("R_m = 10.0", "R_m = 3.0").replace(
+        "z0 = [0.9, 0.9424777960769379, 20.0]", "z0 = [0.9, 0.9424777960769379, 6.0]"
+    )
+    path = tmp_path / "small.toml"
+    path.write_text(text.replace("takeoff_altitude_m = 3.0", "takeoff_altitude_m = 2.0"))
+    return path
+
+
+def sim_args(role: str, home: str, *extra: str) -> list[str]:
+    vehicle, sysid = ("quad", "1") if role == "defender" else ("rover", "2")
+    return ["--vehicle", vehicle, "--autopilot", "ardupilot", "--sysid", sysid, f"--home={home}", *extra]
+
+
+def start_play(scenario: Path, d_url: str, a_url: str, out: Path, *extra: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [
+            *(sys.executable, "-m", "perimeter_mav.cli", "play", str(scenario)),
+            *("--defender", d_url, "--intruder", a_url, "--json", str(out), *extra),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+        start_new_session=True,
+    )
+
+
+def wait_line(proc: subprocess.Popen[str], needle: str, timeout_s: float = 120.0) -> str:
+    assert proc.stdout is not None
+    seen = []
+    deadline = time.monotonic() + timeout_s
+    for line in proc.stdout:
+        seen.append(line)
+        if needle in line:
+            return "".join(seen)
+        if time.monotonic() > deadline:
+            break
+    raise AssertionError(f"play never printed {needle!r}:\n{''.join(seen)}")
+
+
+def finish(proc: subprocess.Popen[str], timeout_s: float = 90.0) -> tuple[str, str]:
+    try:
+        return proc.communicate(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def positions_in(tlog: Path, sysid: int) -> list[int]:
+    """time_boot_ms of every LOCAL_POSITION_NED of ``sysid`` in a .tlog (pymavlink's reader)."""
+    log = mavutil.mavlink_connection(str(tlog))
+    out = []
+    while (m := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
+        if m.get_srcSystem() == sysid:
+            out.append(int(m.time_boot_ms))
+    return out
+
+
+def test_mavproxy_on_both_out_ports_does_not_slow_the_runner(tmp_path):
+    scenario = small_scenario(tmp_path)
+    d_home, a_home = sim_homes(load_scenario(scenario))
+    ports = {"defender": free_udp_port(), "intruder": free_udp_port()}
+    clock = ("--speedup", f"{SPEEDUP:g}")
+    with sim_pair(
+        sim_args("defender", d_home, *clock, "--out", f"127.0.0.1:{ports['defender']}"),
+        sim_args("intruder", a_home, *clock, "--out", f"127.0.0.1:{ports['intruder']}"),
+    ) as (d, a):
+        gcs = {}
+        try:
+            for role, port in ports.items():
+                wd = tmp_path / role
+                wd.mkdir()
+                gcs[role] = MavProxy(f"udpin:127.0.0.1:{port}", wd, logfile=wd / "gcs.tlog")
+            for mp in gcs.values():
+                mp.wait_for("online system", 30)
+            out = tmp_path / "result.json"
+            proc = start_play(scenario, d.url, a.url, out)
+            try:
+                wait_line(proc, "game start")
+                for mp in gcs.values():
+                    mp.send("set streamrate 5")  # MAVProxy asks for 5 Hz of every stream, now
+                stdout, stderr = finish(proc)
+            finally:
+                if proc.poll() is None:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
+        finally:
+            for mp in gcs.values():
+                mp.stop()
+    assert proc.returncode == 0, stdout + stderr
+    result = json.loads(out.read_text())
+    assert result["winner"] == "intruder" and result["terminal_event"] == "breach"
+    loop = result["loop"]
+    # the loop ran at its rate for the whole game (the vehicles' clock runs SPEEDUP times the wall clock)
+    assert loop["ticks"] == pytest.approx(result["t_final_s"] * RATE_HZ, abs=3)
+    assert loop["rate_hz"] / SPEEDUP == pytest.approx(RATE_HZ, rel=0.1)
+    # and it decided on fresh states: the runner's 50 Hz positions, not MAVProxy's 5 Hz (whose median age
+    # would be 100 ms and more); the margin covers a loaded machine at x2
+    assert loop["setpoint_age_ms_median"] < 60.0, loop
+    # MAVProxy got what it asked for on its own link: 5 Hz after the game start (its tlog, pymavlink's reader)
+    for role, sysid in (("defender", 1), ("intruder", 2)):
+        stamps = positions_in(tmp_path / role / "gcs.tlog", sysid)
+        gaps = [b - a for a, b in itertools.pairwise(stamps)]
+        assert statistics.median(gaps[-10:]) == pytest.approx(200, abs=10), (role, gaps[-20:])
