@@ -14,6 +14,7 @@ from typing import NoReturn
 
 from perimeter_mav.game.errors import GameInputError
 from perimeter_mav.link.endpoint import EndpointError
+from perimeter_mav.link.tlog import TlogError
 from perimeter_mav.records import GameResult
 from perimeter_mav.runner.processes import SimStartError
 from perimeter_mav.scenario import Scenario, ScenarioError
@@ -179,6 +180,13 @@ def _finish(args: argparse.Namespace, result: GameResult) -> int:
         )
     for line in _summary_lines(result):
         print(line)
+    if result.tlog is not None:
+        t = result.tlog
+        if t.get("error"):
+            print(f"perimeter-mav {args.command}: {t['error']}", file=sys.stderr)
+        print(
+            f"telemetry log written to {t['path']} ({t['frames']} frames; replay it with: perimeter-mav replay)"
+        )
     if args.json:
         print(f"result written to {args.json}")
     return 0 if result.winner else 1
@@ -242,6 +250,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             warn=_warn(args),
             defender_args=(f"--fdm={args.fdm}",),
             extra_sim_args=(f"--wind={args.wind}",) if args.wind else (),
+            tlog=args.tlog,
         ),
     )
     if args.rrd:
@@ -281,6 +290,7 @@ def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
             recorder=r,
             log=_log(args),
             warn=_warn(args),
+            tlog=args.tlog,
         ),
     )
     if args.rrd:
@@ -335,11 +345,20 @@ def _cmd_play(args: argparse.Namespace) -> int:
             recorder=r,
             log=_log(args),
             warn=_warn(args),
+            tlog=args.tlog,
         ),
     )
     if args.rrd:
         print(f"recording written to {args.rrd}")
     return _finish(args, result)
+
+
+def _link_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--tlog",
+        metavar="PATH",
+        help="write every MAVLink frame of both links, both directions, to a telemetry log (.tlog)",
+    )
 
 
 def _rerun_flags(p: argparse.ArgumentParser) -> None:
@@ -380,6 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--json", metavar="PATH", help="write the result JSON here")
     _rerun_flags(demo)
+    _link_flags(demo)
     clock = demo.add_mutually_exclusive_group()
     clock.add_argument("--speedup", type=_finite, help="realtime simulation, sped up X times")
     clock.add_argument("--lockstep", action="store_true", help="deterministic lockstep (the default)")
@@ -418,6 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--center", metavar="LAT,LON,ALT_M", help="hemisphere centre (default: the scenario's)")
     play.add_argument("--json", metavar="PATH", help="write the result JSON here")
     _rerun_flags(play)
+    _link_flags(play)
     play.add_argument(
         "--lockstep", action="store_true", help="drive perimeter-sim vehicles started with --lockstep"
     )
@@ -464,7 +485,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GameInputError as exc:
         print(f"perimeter-mav: {exc}", file=sys.stderr)
         return 2
-    except (ScenarioError, EndpointError) as exc:
+    except (ScenarioError, EndpointError, TlogError) as exc:
         print(f"perimeter-mav: {exc}", file=sys.stderr)
         return 2
     except SimStartError as exc:

@@ -158,6 +158,8 @@ class GameResult:
     autopilot: dict[str, str] | None = None
     vehicles: dict[str, str] | None = None
     sim_args: dict[str, list[str]] | None = None
+    # what rode along on the links (docs/logs-and-gcs.md): the .tlog written
+    tlog: dict[str, Any] | None = None
 
     @property
     def finished(self) -> bool:
@@ -196,7 +198,14 @@ class GameResult:
             out["error"] = self.error
         out["links"] = {role: asdict(s) for role, s in self.links.items()}
         out["events"] = [e.to_json() for e in self.events]
-        for key in ("defender_url", "intruder_url", "autopilot", "vehicles", "sim_args"):
+        for key in (
+            "defender_url",
+            "intruder_url",
+            "autopilot",
+            "vehicles",
+            "sim_args",
+            "tlog",
+        ):
             v = getattr(self, key)
             if v is not None:
                 out[key] = v
@@ -233,6 +242,7 @@ class GameResult:
             autopilot=data.get("autopilot"),
             vehicles=data.get("vehicles"),
             sim_args=data.get("sim_args"),
+            tlog=data.get("tlog"),
         )
 
 

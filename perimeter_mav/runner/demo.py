@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from perimeter_mav.geo import GeoOrigin
+from perimeter_mav.link.tlog import LINK_DEFENDER_RX, LINK_INTRUDER_RX, TlogWriter
 from perimeter_mav.link.vehicle_link import LocalState, VehicleLink
 from perimeter_mav.records import GameResult
-from perimeter_mav.runner.game_runner import GameRunner
+from perimeter_mav.runner.game_runner import Attachment, GameRunner
 from perimeter_mav.runner.processes import sim_pair
 from perimeter_mav.scenario import Scenario
 from perimeter_mav.telemetry.base import Recorder
@@ -68,26 +69,49 @@ def play_on_links(
     center: tuple[float, float, float] | None = None,
     signing_key: str | None = None,
     sensors: tuple[Sensor | None, Sensor | None] = (None, None),
+    tlog: str | Path | None = None,
 ) -> GameResult:
     """Connect to two vehicles and play the scenario; always returns a result.
 
     ``sensors``: the defender's and the intruder's sensor model (``VehicleLink(sensor=...)``), e.g. the
-    experiments' seeded position noise.
+    experiments' seeded position noise. ``tlog``: write every frame of both links there
+    (:class:`~perimeter_mav.link.tlog.TlogWriter`).
     """
+    warn_ = warn or log
     d = VehicleLink(defender_url, name="defender", signing_key=signing_key, sensor=sensors[0])
+    a: VehicleLink | None = None
+    writer: TlogWriter | None = None
     try:
         a = VehicleLink(intruder_url, name="intruder", signing_key=signing_key, sensor=sensors[1])
-    except BaseException:
-        d.close()
-        raise
-    try:
-        runner = GameRunner(s, d, a, lockstep=lockstep, recorder=recorder, log=log, warn=warn, center=center)
+        attachments: list[Attachment] = []
+        if tlog is not None:
+            writer = TlogWriter(tlog, log=warn_)
+            writer.attach(d, LINK_DEFENDER_RX)
+            writer.attach(a, LINK_INTRUDER_RX)
+            attachments.append(writer)
+        runner = GameRunner(
+            s,
+            d,
+            a,
+            lockstep=lockstep,
+            recorder=recorder,
+            log=log,
+            warn=warn,
+            center=center,
+            attachments=attachments,
+        )
         result = runner.run()
         result.defender_url, result.intruder_url = defender_url, intruder_url
+        if writer is not None:
+            writer.close()
+            result.tlog = writer.summary()
         return result
     finally:
+        if writer is not None:
+            writer.close()
         d.close()
-        a.close()
+        if a is not None:
+            a.close()
 
 
 def run_sim_game(
@@ -104,6 +128,7 @@ def run_sim_game(
     defender_args: tuple[str, ...] = (),
     intruder_args: tuple[str, ...] = (),
     sensors: tuple[Sensor | None, Sensor | None] = (None, None),
+    tlog: str | Path | None = None,
 ) -> GameResult:
     """Start two perimeter-sim processes, play the scenario on them, stop them.
 
@@ -146,7 +171,15 @@ def run_sim_game(
             f"vehicles up: defender {dp.url}, intruder {ap.url} ({'lockstep' if lockstep else f'x{speedup:g}'})"
         )
         result = play_on_links(
-            s, dp.url, ap.url, lockstep=lockstep, recorder=recorder, log=log, warn=warn, sensors=sensors
+            s,
+            dp.url,
+            ap.url,
+            lockstep=lockstep,
+            recorder=recorder,
+            log=log,
+            warn=warn,
+            sensors=sensors,
+            tlog=tlog,
         )
         result.autopilot = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
         result.vehicles = {"defender": dp.ready_line, "intruder": ap.ready_line}
@@ -162,6 +195,7 @@ def run_sitl_game(
     recorder: Recorder | None = None,
     log: Callable[[str], None] = print,
     warn: Callable[[str], None] | None = None,
+    tlog: str | Path | None = None,
 ) -> GameResult:
     """Play the scenario on real SITL vehicles started from a build, in realtime at ``speedup``.
 
@@ -207,7 +241,14 @@ def run_sitl_game(
             f"({procs[1].ready_line}); waiting for them to boot"
         )
         result = play_on_links(
-            s, procs[0].url, procs[1].url, lockstep=False, recorder=recorder, log=log, warn=warn
+            s,
+            procs[0].url,
+            procs[1].url,
+            lockstep=False,
+            recorder=recorder,
+            log=log,
+            warn=warn,
+            tlog=tlog,
         )
         result.autopilot = {"defender": f"{autopilot} SITL", "intruder": f"{autopilot} SITL"}
         result.vehicles = {"defender": procs[0].ready_line, "intruder": procs[1].ready_line}

@@ -29,9 +29,10 @@ import math
 import selectors
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import partial
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -92,6 +93,28 @@ TRIM_WINDOW_S = 0.5  # speed trim: ground speed over this much of the vehicle's 
 SETTLE_S = 1.0  # start points: within tolerance this long, and no faster than SETTLE_SPEED_MPS over it
 SETTLE_SPEED_MPS = 0.2  # the climb is done within this of the takeoff altitude (or 5 % of it)
 WARNING_SEVERITY = 4  # MAV_SEVERITY_WARNING: STATUSTEXTs this severe or worse also go to the console
+
+
+class Attachment(Protocol):
+    """Something that rides along on the game's links: a .tlog writer, a ground-station router.
+
+    The runner registers ``fileno()`` (when not None) in the selector it waits on, calls ``poll()`` every
+    time it has waited (read what is ready; a router forwards the ground station's frames), and ``flush()``
+    after each tick's setpoints have gone out and while it waits outside the game loop, never between a
+    state's arrival and the decision on it.
+    """
+
+    def fileno(self) -> int | None:
+        """A descriptor to wait on, or None."""
+        ...
+
+    def poll(self) -> None:
+        """Read what is ready (non-blocking)."""
+        ...
+
+    def flush(self) -> None:
+        """Write / forward what is pending."""
+        ...
 
 
 class FenceError(RuntimeError):
@@ -166,11 +189,13 @@ class GameRunner:
         log: Callable[[str], None] = print,
         warn: Callable[[str], None] | None = None,
         center: tuple[float, float, float] | None = None,
+        attachments: Sequence[Attachment] = (),
     ) -> None:
         """Set up both players; nothing is sent before :meth:`run`.
 
         ``log`` gets the event log line by line; ``warn`` (default ``log``) what must be seen even when the
-        log is quiet: warnings and errors, the vehicles' STATUSTEXTs of WARNING and worse.
+        log is quiet: warnings and errors, the vehicles' STATUSTEXTs of WARNING and worse. ``attachments``
+        ride along on the links (:class:`Attachment`: a .tlog writer, a ground-station router).
         """
         self.s = scenario
         self.lockstep = lockstep
@@ -219,6 +244,12 @@ class GameRunner:
             agent.link.keepalive = None if lockstep else self._keepalive
             self.supervisor.watch(agent.role, agent.link)
             self._sel.register(agent.link.fileno(), selectors.EVENT_READ)
+        self.attachments = list(attachments)
+        for att in self.attachments:
+            fd = att.fileno()
+            if fd is not None:
+                self._sel.register(fd, selectors.EVENT_READ)
+        self._in_game = False  # inside the cross-feedback loop: attachments flush after each tick only
 
     # ----------------------------------------------------------------- events
     def _event(self, text: str, level: Level = "info") -> None:
@@ -244,6 +275,12 @@ class GameRunner:
             self._sel.select(timeout_s)
         self.d.link.pump(until_position=until_position)
         self.a.link.pump(until_position=until_position)
+        for att in self.attachments:
+            att.poll()
+
+    def _flush_attachments(self) -> None:
+        for att in self.attachments:
+            att.flush()
 
     def _lockstep_step(self, fresh_states: bool) -> None:
         driver = self.driver
@@ -312,6 +349,8 @@ class GameRunner:
 
     def _service(self, *, force_stream: bool = False) -> None:
         """Keep what must keep flowing: stream setpoints, GCS heartbeats (1 Hz) and TIMESYNC requests."""
+        if not self._in_game:
+            self._flush_attachments()
         now = time.monotonic()
         if self._stream and (force_stream or now - self._stream_sent_s >= self.s.dt_s):
             for role, pos in self._stream.items():
@@ -706,6 +745,14 @@ class GameRunner:
     # ----------------------------------------------------------------- the game
     def play(self) -> tuple[TerminalRecord, TerminalRecord | None]:
         """The cross-feedback loop until the terminal event; returns it and the defender's base record."""
+        self._in_game = True
+        try:
+            return self._play()
+        finally:
+            self._in_game = False
+            self._flush_attachments()
+
+    def _play(self) -> tuple[TerminalRecord, TerminalRecord | None]:
         s = self.s
         R = s.R_m
         self._event("game start")
@@ -776,6 +823,7 @@ class GameRunner:
                     intruder_mode=self.a.link.mode_name,
                 )
             )
+            self._flush_attachments()  # the tick's setpoints are out: now the .tlog / ground station
             prev = (t, pd, pa_ground)
             self.stats.t_game_s = t
 
@@ -956,6 +1004,7 @@ class GameRunner:
             with contextlib.suppress(KeyboardInterrupt):
                 self.hold(hold)
                 self.restore_params()
+                self._flush_attachments()
         result = GameResult(
             R=self.s.R_m,
             terminal_event="aborted",

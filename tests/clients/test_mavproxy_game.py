@@ -123,7 +123,7 @@ def test_mavproxy_on_both_out_ports_does_not_slow_the_runner(tmp_path):
             for mp in gcs.values():
                 mp.wait_for("online system", 30)
             out = tmp_path / "result.json"
-            proc = start_play(scenario, d.url, a.url, out)
+            proc = start_play(scenario, d.url, a.url, out, "--tlog", str(tmp_path / "runner.tlog"))
             try:
                 wait_line(proc, "game start")
                 for mp in gcs.values():
@@ -146,8 +146,16 @@ def test_mavproxy_on_both_out_ports_does_not_slow_the_runner(tmp_path):
     # and it decided on fresh states: the runner's 50 Hz positions, not MAVProxy's 5 Hz (whose median age
     # would be 100 ms and more); the margin covers a loaded machine at x2
     assert loop["setpoint_age_ms_median"] < 60.0, loop
-    # MAVProxy got what it asked for on its own link: 5 Hz after the game start (its tlog, pymavlink's reader)
-    for role, sysid in (("defender", 1), ("intruder", 2)):
+    # MAVProxy got what it asked for on its own link: 5 Hz from game start (its tlog, pymavlink's reader),
+    # while the runner's link carried what the runner asked for over the same stretch (the runner's --tlog):
+    # 50 Hz from the copter, 25 Hz from the rover (ArduPilot Rover's cap, docs/runner.md)
+    for role, sysid, ours_ms in (("defender", 1, 20), ("intruder", 2, 40)):
         stamps = positions_in(tmp_path / role / "gcs.tlog", sysid)
         gaps = [b - a for a, b in itertools.pairwise(stamps)]
         assert statistics.median(gaps[-10:]) == pytest.approx(200, abs=10), (role, gaps[-20:])
+        switched = next(i for i in range(len(gaps) - 4) if all(g == 200 for g in gaps[i : i + 4]))
+        t_from = stamps[switched]
+        ours = [t for t in positions_in(tmp_path / "runner.tlog", sysid) if t_from <= t <= t_from + 2000]
+        ours_gaps = [b - a for a, b in itertools.pairwise(ours)]
+        assert statistics.median(ours_gaps) == ours_ms, (role, ours_gaps)
+        assert len(ours_gaps) >= 2000 // ours_ms - 2, (role, len(ours_gaps))
