@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from typing import NoReturn
 
 from perimeter_mav.game.errors import GameInputError
-from perimeter_mav.link.endpoint import EndpointError
+from perimeter_mav.link.endpoint import EndpointError, parse_endpoint
 from perimeter_mav.link.tlog import TlogError
 from perimeter_mav.records import GameResult
 from perimeter_mav.runner.processes import SimStartError
@@ -187,9 +187,21 @@ def _finish(args: argparse.Namespace, result: GameResult) -> int:
         print(
             f"telemetry log written to {t['path']} ({t['frames']} frames; replay it with: perimeter-mav replay)"
         )
+    if result.gcs is not None:
+        g = result.gcs
+        print(
+            f"ground station {g['endpoint']}: {g['to_gcs']} frames mirrored, {g['from_gcs']} received, "
+            f"routed {g['routed'] or 'none'}, not forwarded {g['dropped'] or 'none'}"
+        )
     if args.json:
         print(f"result written to {args.json}")
     return 0 if result.winner else 1
+
+
+def _check_gcs(args: argparse.Namespace) -> None:
+    """A bad ``--gcs`` URL is one line and exit 2, before any vehicle is started."""
+    if args.gcs is not None:
+        parse_endpoint(args.gcs)
 
 
 def _recorder(args: argparse.Namespace, scenario: Scenario) -> Recorder:
@@ -236,6 +248,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if args.sitl:
         return _demo_sitl(args, scenario)
     lockstep, speedup = _clock_args(args)
+    _check_gcs(args)
     print(f"{scenario.name}: defender quadrotor vs ground intruder on two perimeter-sim processes")
     rec = _recorder(args, scenario)
     result = _recorded(
@@ -251,6 +264,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             defender_args=(f"--fdm={args.fdm}",),
             extra_sim_args=(f"--wind={args.wind}",) if args.wind else (),
             tlog=args.tlog,
+            gcs=args.gcs,
         ),
     )
     if args.rrd:
@@ -278,6 +292,7 @@ def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
     if not speedup > 0:
         raise CliError(f"perimeter-mav demo: --speedup {speedup} must be > 0")
     what = "ArduCopter + Rover" if args.sitl == "ardupilot" else "PX4 SIH quad + ackermann rover"
+    _check_gcs(args)
     print(f"{scenario.name}: {what} SITL from {sitl_dir}, x{speedup:g}")
     rec = _recorder(args, scenario)
     result = _recorded(
@@ -291,6 +306,7 @@ def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
             log=_log(args),
             warn=_warn(args),
             tlog=args.tlog,
+            gcs=args.gcs,
         ),
     )
     if args.rrd:
@@ -332,6 +348,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
             f"l_d / R = {fo.l_d_over_R}, l_s / R = {fo.l_s_over_R}"
         )
         return 0
+    _check_gcs(args)
     rec = _recorder(args, scenario)
     result = _recorded(
         rec,
@@ -346,6 +363,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
             log=_log(args),
             warn=_warn(args),
             tlog=args.tlog,
+            gcs=args.gcs,
         ),
     )
     if args.rrd:
@@ -358,6 +376,11 @@ def _link_flags(p: argparse.ArgumentParser) -> None:
         "--tlog",
         metavar="PATH",
         help="write every MAVLink frame of both links, both directions, to a telemetry log (.tlog)",
+    )
+    p.add_argument(
+        "--gcs",
+        metavar="URL",
+        help="mirror both vehicles to a ground station and route its commands back, e.g. udpout:127.0.0.1:14550",
     )
 
 

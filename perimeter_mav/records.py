@@ -158,8 +158,9 @@ class GameResult:
     autopilot: dict[str, str] | None = None
     vehicles: dict[str, str] | None = None
     sim_args: dict[str, list[str]] | None = None
-    # what rode along on the links (docs/logs-and-gcs.md): the .tlog written
+    # what rode along on the links (docs/logs-and-gcs.md): the .tlog written, the ground-station router
     tlog: dict[str, Any] | None = None
+    gcs: dict[str, Any] | None = None
 
     @property
     def finished(self) -> bool:
@@ -205,6 +206,7 @@ class GameResult:
             "vehicles",
             "sim_args",
             "tlog",
+            "gcs",
         ):
             v = getattr(self, key)
             if v is not None:
@@ -243,6 +245,7 @@ class GameResult:
             vehicles=data.get("vehicles"),
             sim_args=data.get("sim_args"),
             tlog=data.get("tlog"),
+            gcs=data.get("gcs"),
         )
 
 

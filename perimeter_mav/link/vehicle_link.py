@@ -297,6 +297,14 @@ class VehicleLink:
                 tap("tx", bytes(buf), now)
         return self.clock()
 
+    def send_raw(self, frame: bytes) -> None:
+        """Send a frame someone else encoded (a ground station's, through a router) as it is; taps see it."""
+        self.transport.send(frame)
+        if self.taps:
+            now = time.time()
+            for tap in self.taps:
+                tap("tx", frame, now)
+
     def pump(self, *, until_position: bool = False) -> int:
         """Read and decode everything that is ready; returns the number of messages handled.
 
@@ -428,6 +436,8 @@ class VehicleLink:
             self.heartbeat_rx_s = now
         self.counters.rx_messages += 1
         self.last_rx_s = now
+        if not self._addressed_to_us(msg):
+            return 0  # the answer to another client on the same link (a ground station behind a router)
         if mtype == "LOCAL_POSITION_NED":
             self._on_local_position(msg, now)
         elif mtype == "COMMAND_ACK":
@@ -482,6 +492,14 @@ class VehicleLink:
         if self.on_message is not None:
             self.on_message(msg)
         return 1
+
+    def _addressed_to_us(self, msg: Message) -> bool:
+        """Broadcast, or targeted at our system (and component): what MAVLink routing delivers to us."""
+        ts = getattr(msg, "target_system", 0)
+        if ts not in (0, self.mav.srcSystem):
+            return False
+        tc = getattr(msg, "target_component", 0)
+        return ts == 0 or tc in (0, self.mav.srcComponent)
 
     def _on_local_position(self, msg: Message, now: float) -> None:
         t = msg.time_boot_ms / 1000.0

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from perimeter_mav.geo import GeoOrigin
+from perimeter_mav.link.router import GcsRouter
 from perimeter_mav.link.tlog import LINK_DEFENDER_RX, LINK_INTRUDER_RX, TlogWriter
 from perimeter_mav.link.vehicle_link import LocalState, VehicleLink
 from perimeter_mav.records import GameResult
@@ -70,17 +71,20 @@ def play_on_links(
     signing_key: str | None = None,
     sensors: tuple[Sensor | None, Sensor | None] = (None, None),
     tlog: str | Path | None = None,
+    gcs: str | None = None,
 ) -> GameResult:
     """Connect to two vehicles and play the scenario; always returns a result.
 
     ``sensors``: the defender's and the intruder's sensor model (``VehicleLink(sensor=...)``), e.g. the
     experiments' seeded position noise. ``tlog``: write every frame of both links there
-    (:class:`~perimeter_mav.link.tlog.TlogWriter`).
+    (:class:`~perimeter_mav.link.tlog.TlogWriter`); ``gcs``: mirror both vehicles to a ground station at
+    that endpoint and route its frames back (:class:`~perimeter_mav.link.router.GcsRouter`).
     """
     warn_ = warn or log
     d = VehicleLink(defender_url, name="defender", signing_key=signing_key, sensor=sensors[0])
     a: VehicleLink | None = None
     writer: TlogWriter | None = None
+    router: GcsRouter | None = None
     try:
         a = VehicleLink(intruder_url, name="intruder", signing_key=signing_key, sensor=sensors[1])
         attachments: list[Attachment] = []
@@ -89,6 +93,9 @@ def play_on_links(
             writer.attach(d, LINK_DEFENDER_RX)
             writer.attach(a, LINK_INTRUDER_RX)
             attachments.append(writer)
+        if gcs is not None:
+            router = GcsRouter(gcs, [d, a], log=warn_)
+            attachments.append(router)
         runner = GameRunner(
             s,
             d,
@@ -102,11 +109,16 @@ def play_on_links(
         )
         result = runner.run()
         result.defender_url, result.intruder_url = defender_url, intruder_url
+        if router is not None:
+            router.close()
+            result.gcs = router.summary()
         if writer is not None:
             writer.close()
             result.tlog = writer.summary()
         return result
     finally:
+        if router is not None:
+            router.close()
         if writer is not None:
             writer.close()
         d.close()
@@ -129,6 +141,7 @@ def run_sim_game(
     intruder_args: tuple[str, ...] = (),
     sensors: tuple[Sensor | None, Sensor | None] = (None, None),
     tlog: str | Path | None = None,
+    gcs: str | None = None,
 ) -> GameResult:
     """Start two perimeter-sim processes, play the scenario on them, stop them.
 
@@ -180,6 +193,7 @@ def run_sim_game(
             warn=warn,
             sensors=sensors,
             tlog=tlog,
+            gcs=gcs,
         )
         result.autopilot = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
         result.vehicles = {"defender": dp.ready_line, "intruder": ap.ready_line}
@@ -196,6 +210,7 @@ def run_sitl_game(
     log: Callable[[str], None] = print,
     warn: Callable[[str], None] | None = None,
     tlog: str | Path | None = None,
+    gcs: str | None = None,
 ) -> GameResult:
     """Play the scenario on real SITL vehicles started from a build, in realtime at ``speedup``.
 
@@ -249,6 +264,7 @@ def run_sitl_game(
             log=log,
             warn=warn,
             tlog=tlog,
+            gcs=gcs,
         )
         result.autopilot = {"defender": f"{autopilot} SITL", "intruder": f"{autopilot} SITL"}
         result.vehicles = {"defender": procs[0].ready_line, "intruder": procs[1].ready_line}

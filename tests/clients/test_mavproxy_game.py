@@ -159,3 +159,69 @@ def test_mavproxy_on_both_out_ports_does_not_slow_the_runner(tmp_path):
         ours_gaps = [b - a for a, b in itertools.pairwise(ours)]
         assert statistics.median(ours_gaps) == ours_ms, (role, ours_gaps)
         assert len(ours_gaps) >= 2000 // ours_ms - 2, (role, len(ours_gaps))
+
+
+def test_mavproxy_behind_gcs_sees_both_vehicles_and_takes_one_over(tmp_path):
+    """``play --gcs``: MAVProxy listening on a ground-station port shows both systems; a person's ``mode
+    LOITER`` for system 1 reaches the defender only, and the runner ends the game with ``mode_changed``."""
+    scenario = small_scenario(tmp_path)
+    d_home, a_home = sim_homes(load_scenario(scenario))
+    gcs_port = free_udp_port()
+    clock = ("--speedup", f"{SPEEDUP:g}")
+    with sim_pair(sim_args("defender", d_home, *clock), sim_args("intruder", a_home, *clock)) as (d, a):
+        mp = MavProxy(f"udpin:127.0.0.1:{gcs_port}", tmp_path, logfile=tmp_path / "gcs.tlog")
+        try:
+            out = tmp_path / "result.json"
+            proc = start_play(
+                scenario,
+                d.url,
+                a.url,
+                out,
+                "--gcs",
+                f"udpout:127.0.0.1:{gcs_port}",
+                "--tlog",
+                str(tmp_path / "r.tlog"),
+            )
+            try:
+                mp.wait_for("Detected vehicle 1:1", 60)
+                mp.wait_for("Detected vehicle 2:1", 30)
+                wait_line(proc, "game start")
+                mp.send("set streamrate 5")  # it asks both vehicles for 5 Hz of everything, now
+                mp.send("vehicle 1")
+                mp.wait_for("Set vehicle 1", 10)
+                mp.send("mode LOITER")
+                stdout, stderr = finish(proc)
+            finally:
+                if proc.poll() is None:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
+        finally:
+            mp.stop()
+    assert proc.returncode == 1, stdout + stderr
+    result = json.loads(out.read_text())
+    assert result["terminal_event"] == "mode_changed" and result["winner"] is None
+    assert result["error"].startswith("defender: mode changed to LOITER without the runner asking")
+    texts = [e["text"] for e in result["events"]]
+    assert "intruder: holding in HOLD" in texts  # the other vehicle held
+    assert not any(t.startswith("defender: holding") for t in texts)  # the person's vehicle left alone
+    gcs = result["gcs"]
+    assert gcs["to_gcs"] > 100 and gcs["routed"].get("1", 0) > 0
+    assert "255:230" in gcs["gcs_systems"]  # MAVProxy's own identity
+    # its heartbeats and its stream-rate requests stayed off the game's links
+    assert gcs["dropped"].get("gcs_heartbeat", 0) > 0 and gcs["dropped"].get("stream_rate_request", 0) > 0
+    # MAVProxy saw both systems' telemetry (its own tlog)
+    log = mavutil.mavlink_connection(str(tmp_path / "gcs.tlog"))
+    seen = set()
+    while (m := log.recv_match(type="HEARTBEAT")) is not None:
+        seen.add((m.get_srcSystem(), m.type))
+    assert {(1, 2), (2, 10)} <= seen  # the quadrotor and the ground rover
+    # its request did not slow the game's link: the runner kept its 50 Hz positions to the end
+    stamps = positions_in(tmp_path / "r.tlog", 1)
+    assert statistics.median([b - a for a, b in itertools.pairwise(stamps[-40:])]) == 20
+    # and what it sent the defender is in the runner's tlog, as sent on the defender's link
+    sent = mavutil.mavlink_connection(str(tmp_path / "r.tlog"))
+    modes = []
+    while (m := sent.recv_match(type="COMMAND_LONG")) is not None:
+        if m.get_srcComponent() == 230 and m.command == 176:
+            modes.append((m.target_system, m.param2, m._link))
+    assert modes and all(mode == (1, 5.0, 3) for mode in modes), modes
