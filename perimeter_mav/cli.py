@@ -329,7 +329,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
             raise CliError(f"perimeter-mav play: --center {args.center!r} must be LAT,LON,ALT_M")
         center = (parts[0], parts[1], parts[2])
     if args.dry_run:
-        from perimeter_mav.runner.game_runner import first_order_reference
+        from perimeter_mav.runner.outcome import first_order_reference
 
         print(f"dry run of {scenario.name} (nothing armed, no vehicle contacted):")
         print(

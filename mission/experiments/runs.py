@@ -21,7 +21,7 @@ import numpy as np
 
 from perimeter_mav.game.breaching import solve
 from perimeter_mav.game.pointgame import l_s_over_R
-from perimeter_mav.runner.game_runner import first_order_game
+from perimeter_mav.runner.outcome import first_order_game
 from perimeter_mav.scenario import Scenario, load_scenario, validate
 from perimeter_mav.telemetry import TeeRecorder, record_result
 

@@ -38,14 +38,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perimeter_mav.game.breaching import warm_up
-from perimeter_mav.game.frames import relative_config
-from perimeter_mav.game.pointgame import (
-    PointGameConfig,
-    PointGameResult,
-    l_d_over_R,
-    l_s_over_R,
-    play_point_game,
-)
 from perimeter_mav.geo import GeoOrigin
 from perimeter_mav.link.errors import (
     CommandRefusedError,
@@ -59,8 +51,6 @@ from perimeter_mav.link.profiles import AutopilotProfile, UnsupportedAutopilotEr
 from perimeter_mav.link.vehicle_link import StatusText, VehicleLink
 from perimeter_mav.mavwire import mavlink2 as M
 from perimeter_mav.records import (
-    BaseRecord,
-    FirstOrder,
     GameEvent,
     GameResult,
     Level,
@@ -68,8 +58,12 @@ from perimeter_mav.records import (
     LoopSummary,
     TerminalRecord,
     TickRecord,
-    terminal_positions,
     winner_of,
+)
+from perimeter_mav.runner.outcome import (
+    TerminalDetector,
+    apply_outcome,
+    first_order_reference,
 )
 from perimeter_mav.runner.supervision import SupervisionError, Supervisor
 from perimeter_mav.scenario import Scenario
@@ -759,8 +753,7 @@ class GameRunner:
         t0 = self.sim_time_s  # the game clock starts here, on the vehicles' time
         self.rec.scene(R_m=R, fence_radius_m=s.fence_radius, fence_altitude_m=s.fence_altitude)
         self.stats.wall_start_s = time.monotonic()
-        prev: tuple[float, FloatArray, FloatArray] | None = None
-        base_record: TerminalRecord | None = None
+        detector = TerminalDetector(s)
         while True:
             self.step(fresh_states=True)
             dl, al = self.d.link.local, self.a.link.local
@@ -768,34 +761,18 @@ class GameRunner:
             t = self.sim_time_s - t0
             pd = self.pos_g(self.d)
             pa = self.pos_g(self.a)
-            pa_ground = np.array([pa[0], pa[1], 0.0])
-            cfg = relative_config(pd, pa_ground)
-            r = cfg.r_m
-            z_d = float(pd[2])
             # --- terminal events (interpolated between ticks for the exact instant)
-            hit: str | None = None
-            if r <= R:
-                hit = "breach"
-            elif z_d <= s.base_tolerance_m and R * abs(cfg.psi_rad) <= s.capture_radius_m:
-                hit = "capture"
-            if base_record is None and z_d <= s.base_tolerance_m:
-                base_record = self._terminal_record(prev, t, pd, pa_ground, "defender_base")
-                self._event(f"defender reached the base at t = {base_record.t_s:.2f} s")
-                if s.terminal == "defender_base" and hit is None:
-                    hit = "defender_base"
-            if hit is None and t >= s.max_game_time_s:
-                hit = "timeout"
-            if hit is not None:
-                rec = (
-                    base_record
-                    if hit == "defender_base" and base_record is not None
-                    else self._terminal_record(prev, t, pd, pa_ground, hit)
-                )
+            verdict = detector.check(t, pd, np.array([pa[0], pa[1], 0.0]))
+            if verdict.base_reached is not None:
+                self._event(f"defender reached the base at t = {verdict.base_reached.t_s:.2f} s")
+            rec = verdict.terminal
+            if rec is not None:
                 self.stats.wall_end_s = time.monotonic()
                 self.stats.t_game_s = t
+                hit = rec.event
                 winner = winner_of(hit)
                 self._event(f"terminal event: {hit} at t = {rec.t_s:.2f} s ({winner or 'no'} winner)")
-                return rec, base_record
+                return rec, detector.base_record
             # --- decide and command (on the newest states there are: a stale one is the degraded case)
             t_sent, dcmd, acmd, d_pos, a_pos = self.decide_and_send(t, pd, pa)
             newer = max(dl.rx_mono_s, al.rx_mono_s)
@@ -824,7 +801,6 @@ class GameRunner:
                 )
             )
             self._flush_attachments()  # the tick's setpoints are out: now the .tlog / ground station
-            prev = (t, pd, pa_ground)
             self.stats.t_game_s = t
 
     def _state_age_s(self, agent: _Agent) -> float:
@@ -919,29 +895,6 @@ class GameRunner:
         self._trims[agent.role] = g
         return g
 
-    def _terminal_record(
-        self,
-        prev: tuple[float, FloatArray, FloatArray] | None,
-        t: float,
-        pd: FloatArray,
-        pa: FloatArray,
-        event: str,
-    ) -> TerminalRecord:
-        """Both positions at the event, linearly interpolated to the crossing inside the last tick."""
-        frac = 1.0
-        if prev is not None and event in ("breach", "defender_base"):
-            tp, pdp, pap = prev
-            if event == "breach":
-                before, after = math.hypot(*pap[:2]) - self.s.R_m, math.hypot(*pa[:2]) - self.s.R_m
-            else:
-                before, after = pdp[2] - self.s.base_tolerance_m, pd[2] - self.s.base_tolerance_m
-            if before > 0 >= after and before != after:
-                frac = before / (before - after)
-            pd = pdp + frac * (pd - pdp)
-            pa = pap + frac * (pa - pap)
-            t = tp + frac * (t - tp)
-        return TerminalRecord(event, t, pd, pa)
-
     # ----------------------------------------------------------------- the end
     def hold(self, agents: list[_Agent]) -> None:
         """Put vehicles into their hold mode, healthiest link first (best effort: errors are logged)."""
@@ -1016,7 +969,7 @@ class GameRunner:
             links={agent.role: self._link_summary(agent.link) for agent in self.agents},
         )
         if terminal is not None:
-            self._outcome(result, *terminal)
+            apply_outcome(result, self.s, *terminal)
         if failure is not None:  # interrupted / link lost / aborted: keep the reason
             result.terminal_event, result.error = failure
         return result
@@ -1037,64 +990,3 @@ class GameRunner:
             timesync_rtt_ms=None if rtt is None else rtt * 1e3,
             clock_rate=link.clock_sync.rate() if link.clock_sync.ready else None,
         )
-
-    def _outcome(self, result: GameResult, terminal: TerminalRecord, base: TerminalRecord | None) -> None:
-        """Winner, instant, final positions and the metrics l_d / l_s of a game that reached its end."""
-        R = self.s.R_m
-        event = terminal.event
-        result.terminal_event = event
-        result.winner = winner = winner_of(event)
-        result.t_final_s = terminal.t_s
-        result.defender_final_g_m, result.intruder_final_g_m = terminal_positions(terminal)
-        if event == "breach":
-            result.l_d_over_R = l_d_over_R(terminal.defender_pos_g_m, terminal.intruder_pos_g_m)
-        if winner == "defender":
-            at = (
-                base
-                if self.s.l_s_event == "defender_base"
-                else terminal
-                if self.s.l_s_event == event
-                else None
-            )
-            if at is not None:
-                result.l_s_over_R = l_s_over_R(at.defender_pos_g_m, at.intruder_pos_g_m, R)
-        if base is not None:
-            d, a = terminal_positions(base)
-            result.defender_base = BaseRecord(base.t_s, d, a)
-
-
-def first_order_game(s: Scenario, *, record: bool = False) -> PointGameResult:
-    """The scenario's game as point particles under perfect control, with the scenario's strategies."""
-    cfg = PointGameConfig(
-        R=s.R_m,
-        psi0=s.psi0_rad,
-        phi0=s.phi0_rad,
-        r0=s.r0_m,
-        v_D=s.defender_speed_mps,
-        v_A=s.intruder_speed_mps,
-        nu=s.nu,
-        dt_s=min(s.dt_s, 0.05),
-        end_on_defender_base=s.terminal == "defender_base",
-        l_s_event=s.l_s_event,
-    )
-    params = GameParams(
-        R=s.R_m,
-        nu=s.nu,
-        dl=cfg.v_D * cfg.dt_s,
-        dl_prime=cfg.v_A * cfg.dt_s,
-        v_D=cfg.v_D,
-        v_A=cfg.v_A,
-        defender_step="arc",
-    )
-    return play_point_game(
-        cfg,
-        make_strategy("defender", s.defender_strategy, params),
-        make_strategy("intruder", s.intruder_strategy, params),
-        record=record,
-    )
-
-
-def first_order_reference(s: Scenario) -> FirstOrder:
-    """The same game as point particles under perfect control (the theory the run is compared with)."""
-    res = first_order_game(s)
-    return FirstOrder(res.winner, res.terminal_event, res.t_final_s, res.l_d_over_R, res.l_s_over_R)

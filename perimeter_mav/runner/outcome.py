@@ -1,0 +1,167 @@
+"""How a game ends and what it scores: terminal events, their instant, the metrics l_d / l_s, the theory.
+
+One copy, used by the runner on live states and by the replay (:mod:`perimeter_mav.replay`) on states read
+back from a .tlog, so a replayed game is judged exactly as a live one (docs/runner.md, "Terminal event").
+
+- :class:`TerminalDetector`: fed the paired game-frame positions tick by tick; ``breach`` (intruder within
+  R), ``capture`` (defender below ``base_tolerance_m`` within ``capture_radius_m`` of the intruder's
+  azimuth), ``defender_base`` (only with ``terminal = "defender_base"``, but the defender's reaching the base
+  is always recorded), ``timeout``. The instant and both positions are interpolated linearly inside the
+  last tick.
+- :func:`apply_outcome`: winner, instant, final positions, ``l_d / R`` (breach) and ``l_s / R`` (defender
+  wins, at the scenario's ``l_s_event``) into a :class:`~perimeter_mav.records.GameResult`.
+- :func:`first_order_game` / :func:`first_order_reference`: the same scenario as point particles under
+  perfect control, the prediction a run is compared with.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from perimeter_mav.game.frames import relative_config
+from perimeter_mav.game.pointgame import (
+    PointGameConfig,
+    PointGameResult,
+    l_d_over_R,
+    l_s_over_R,
+    play_point_game,
+)
+from perimeter_mav.records import (
+    BaseRecord,
+    FirstOrder,
+    GameResult,
+    TerminalRecord,
+    terminal_positions,
+    winner_of,
+)
+from perimeter_mav.scenario import Scenario
+from perimeter_mav.strategy import GameParams, make_strategy
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class TickVerdict:
+    """What one tick's positions say: the terminal record (None: play on), and a newly reached base."""
+
+    terminal: TerminalRecord | None
+    base_reached: TerminalRecord | None
+
+
+class TerminalDetector:
+    """Terminal events of one game, tick by tick (see the module docstring)."""
+
+    def __init__(self, s: Scenario) -> None:
+        self.s = s
+        self.prev: tuple[float, FloatArray, FloatArray] | None = None  # the last tick that played on
+        self.base_record: TerminalRecord | None = None  # when the defender first reached the base
+
+    def check(self, t: float, pd: FloatArray, pa_ground: FloatArray) -> TickVerdict:
+        """The verdict on one tick: game time ``t``, defender and intruder (on the ground) in G.
+
+        A tick that plays on becomes the previous tick of the next one (the interpolation's start).
+        """
+        s = self.s
+        R = s.R_m
+        cfg = relative_config(pd, pa_ground)
+        z_d = float(pd[2])
+        hit: str | None = None
+        if cfg.r_m <= R:
+            hit = "breach"
+        elif z_d <= s.base_tolerance_m and R * abs(cfg.psi_rad) <= s.capture_radius_m:
+            hit = "capture"
+        base_now: TerminalRecord | None = None
+        if self.base_record is None and z_d <= s.base_tolerance_m:
+            base_now = self.base_record = self.record(t, pd, pa_ground, "defender_base")
+            if s.terminal == "defender_base" and hit is None:
+                hit = "defender_base"
+        if hit is None and t >= s.max_game_time_s:
+            hit = "timeout"
+        if hit is None:
+            self.prev = (t, pd, pa_ground)
+            return TickVerdict(None, base_now)
+        rec = (
+            self.base_record
+            if hit == "defender_base" and self.base_record is not None
+            else self.record(t, pd, pa_ground, hit)
+        )
+        return TickVerdict(rec, base_now)
+
+    def record(self, t: float, pd: FloatArray, pa: FloatArray, event: str) -> TerminalRecord:
+        """Both positions at the event, linearly interpolated to the crossing inside the last tick."""
+        frac = 1.0
+        prev = self.prev
+        if prev is not None and event in ("breach", "defender_base"):
+            tp, pdp, pap = prev
+            if event == "breach":
+                before, after = math.hypot(*pap[:2]) - self.s.R_m, math.hypot(*pa[:2]) - self.s.R_m
+            else:
+                before, after = pdp[2] - self.s.base_tolerance_m, pd[2] - self.s.base_tolerance_m
+            if before > 0 >= after and before != after:
+                frac = before / (before - after)
+            pd = pdp + frac * (pd - pdp)
+            pa = pap + frac * (pa - pap)
+            t = tp + frac * (t - tp)
+        return TerminalRecord(event, t, pd, pa)
+
+
+def apply_outcome(
+    result: GameResult, s: Scenario, terminal: TerminalRecord, base: TerminalRecord | None
+) -> None:
+    """Winner, instant, final positions and the metrics l_d / l_s of a game that reached its end."""
+    R = s.R_m
+    event = terminal.event
+    result.terminal_event = event
+    result.winner = winner = winner_of(event)
+    result.t_final_s = terminal.t_s
+    result.defender_final_g_m, result.intruder_final_g_m = terminal_positions(terminal)
+    if event == "breach":
+        result.l_d_over_R = l_d_over_R(terminal.defender_pos_g_m, terminal.intruder_pos_g_m)
+    if winner == "defender":
+        at = base if s.l_s_event == "defender_base" else terminal if s.l_s_event == event else None
+        if at is not None:
+            result.l_s_over_R = l_s_over_R(at.defender_pos_g_m, at.intruder_pos_g_m, R)
+    if base is not None:
+        d, a = terminal_positions(base)
+        result.defender_base = BaseRecord(base.t_s, d, a)
+
+
+def first_order_game(s: Scenario, *, record: bool = False) -> PointGameResult:
+    """The scenario's game as point particles under perfect control, with the scenario's strategies."""
+    cfg = PointGameConfig(
+        R=s.R_m,
+        psi0=s.psi0_rad,
+        phi0=s.phi0_rad,
+        r0=s.r0_m,
+        v_D=s.defender_speed_mps,
+        v_A=s.intruder_speed_mps,
+        nu=s.nu,
+        dt_s=min(s.dt_s, 0.05),
+        end_on_defender_base=s.terminal == "defender_base",
+        l_s_event=s.l_s_event,
+    )
+    params = GameParams(
+        R=s.R_m,
+        nu=s.nu,
+        dl=cfg.v_D * cfg.dt_s,
+        dl_prime=cfg.v_A * cfg.dt_s,
+        v_D=cfg.v_D,
+        v_A=cfg.v_A,
+        defender_step="arc",
+    )
+    return play_point_game(
+        cfg,
+        make_strategy("defender", s.defender_strategy, params),
+        make_strategy("intruder", s.intruder_strategy, params),
+        record=record,
+    )
+
+
+def first_order_reference(s: Scenario) -> FirstOrder:
+    """The same game as point particles under perfect control (the theory the run is compared with)."""
+    res = first_order_game(s)
+    return FirstOrder(res.winner, res.terminal_event, res.t_final_s, res.l_d_over_R, res.l_s_over_R)
