@@ -61,6 +61,15 @@ def px4_custom_mode(name: str) -> tuple[int, int]:
     return main, sub
 
 
+def mode_name(autopilot: int, mav_type: int, custom_mode: int) -> str:
+    """Name of a heartbeat's custom_mode in its autopilot's numbering (``?N`` when unknown)."""
+    if autopilot == mavlink2.MAV_AUTOPILOT_PX4:
+        return px4_mode_name(custom_mode)
+    rover = mav_type in (mavlink2.MAV_TYPE_GROUND_ROVER, mavlink2.MAV_TYPE_SURFACE_BOAT)
+    table = ARDUROVER_MODES if rover else ARDUCOPTER_MODES
+    return next((k for k, v in table.items() if v == custom_mode), f"?{custom_mode}")
+
+
 def px4_mode_name(custom_mode: int) -> str:
     """Name of a PX4 custom_mode value (``?main.sub`` when unknown)."""
     main = (custom_mode >> 16) & 0xFF

@@ -12,6 +12,9 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+from numpy.typing import NDArray
+
 from perimeter_mav.strategy import strategy_names
 
 
@@ -74,6 +77,14 @@ class Scenario:
     def dt_s(self) -> float:
         """Loop period."""
         return 1.0 / self.loop_rate_hz
+
+    def start_points_g_m(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Game-frame start points from z0 and R (the defender at azimuth 0; a quadrotor intruder aloft)."""
+        d0 = self.R_m * np.array([math.cos(self.phi0_rad), 0.0, math.sin(self.phi0_rad)])
+        a0 = self.r0_m * np.array([math.cos(self.psi0_rad), math.sin(self.psi0_rad), 0.0])
+        if self.intruder_vehicle == "quad":
+            a0[2] = self.intruder_altitude_m
+        return d0, a0
 
     def to_json(self) -> dict[str, Any]:
         """The scenario as plain JSON values (field names as keys)."""

@@ -17,6 +17,16 @@ from perimeter_mav.geo import GeoOrigin
 
 FloatArray = NDArray[np.float64]
 
+
+def origin_of_local_frame(lat_deg: float, lon_deg: float, alt_m: float, pos_ned_m: FloatArray) -> GeoOrigin:
+    """The geodetic origin of a local NED frame in which the point ``(lat, lon, alt)`` sits at ``pos_ned_m``.
+
+    HOME_POSITION gives home both ways (geodetic and local), GLOBAL_POSITION_INT and LOCAL_POSITION_NED of
+    the same instant give the vehicle both ways: either pins the frame's origin.
+    """
+    return GeoOrigin(*GeoOrigin(lat_deg, lon_deg, alt_m).from_ned(-np.asarray(pos_ned_m, dtype=np.float64)))
+
+
 _NED_TO_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 

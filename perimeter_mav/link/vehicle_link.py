@@ -43,14 +43,15 @@ from perimeter_mav.link.errors import (
     NoListenerError,
     SigningError,
 )
+from perimeter_mav.link.frames import origin_of_local_frame
 from perimeter_mav.mavwire import (
     ARDUCOPTER_MODES,
     ARDUROVER_MODES,
     MAV_CMD_LOCKSTEP_ADVANCE,
     SIGNING_EPOCH_UNIX_S,
     mavlink2,
+    mode_name,
     px4_custom_mode,
-    px4_mode_name,
     signing_key_from_text,
 )
 
@@ -555,10 +556,10 @@ class VehicleLink:
 
     def mode_name_of(self, custom_mode: int) -> str:
         """Name of a custom_mode value in this vehicle's numbering."""
-        if self.flavour == "px4":
-            return px4_mode_name(custom_mode)
-        table = ARDUROVER_MODES if self.is_rover else ARDUCOPTER_MODES
-        return next((k for k, v in table.items() if v == custom_mode), f"?{custom_mode}")
+        hb = self.heartbeat
+        if hb is None:
+            return f"?{custom_mode}"
+        return mode_name(hb.autopilot, hb.mav_type, custom_mode)
 
     def mode_number(self, name: str) -> tuple[int, int]:
         """``(custom_mode, mask)`` of a mode name: the heartbeat's custom_mode & mask equals it in that mode."""
@@ -616,8 +617,7 @@ class VehicleLink:
         if self.origin_geo is not None:
             return GeoOrigin(*self.origin_geo)
         if self.home is not None:
-            lat, lon, alt, local = self.home
-            return GeoOrigin(*GeoOrigin(lat, lon, alt).from_ned(-local))
+            return origin_of_local_frame(*self.home)
         raise LinkError(f"{self.name}: the vehicle has not reported GPS_GLOBAL_ORIGIN or HOME_POSITION")
 
     def raise_if_unusable(self) -> None:

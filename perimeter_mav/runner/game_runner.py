@@ -510,13 +510,8 @@ class GameRunner:
 
     # ----------------------------------------------------------------- start procedure
     def start_points(self) -> tuple[FloatArray, FloatArray]:
-        """Game-frame start points from z0 and R (defender at azimuth 0)."""
-        s = self.s
-        d0 = s.R_m * np.array([math.cos(s.phi0_rad), 0.0, math.sin(s.phi0_rad)])
-        a0 = s.r0_m * np.array([math.cos(s.psi0_rad), math.sin(s.psi0_rad), 0.0])
-        if self.a.is_air:
-            a0[2] = s.intruder_altitude_m
-        return d0, a0
+        """Game-frame start points from z0 and R (defender at azimuth 0; the scenario's)."""
+        return self.s.start_points_g_m()
 
     def _approach_point(self, d0: FloatArray, a0: FloatArray) -> FloatArray | None:
         """Where a ground intruder lines up: ``approach_m`` behind its start point, against its first move.
