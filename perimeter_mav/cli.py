@@ -138,7 +138,13 @@ def _summary_lines(result: GameResult) -> list[str]:
             th = "n/a" if theory is None else f"{theory:.4f}"
             lines.append(f"{key.replace('_over_R', ' / R')}: {m} (first-order: {th})")
     loop = result.loop
-    if loop.ticks:
+    if result.replay is not None:
+        rp = result.replay
+        lines.append(
+            f"replayed from {rp['tlog']}: {loop.ticks} ticks, defender system {rp['defender_sysid']}, "
+            f"intruder system {rp['intruder_sysid']}, clocks paired by {rp['clock_offset_from']}"
+        )
+    elif loop.ticks and loop.decision_latency_us_median is not None:
         lines.append(
             f"loop: {loop.ticks} ticks, decision latency median {loop.decision_latency_us_median:.0f} us, "
             f"p99 {loop.decision_latency_us_p99:.0f} us, {loop.realtime_factor:.1f}x real time"
@@ -319,15 +325,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     from perimeter_mav.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    center = None
-    if args.center:
-        try:
-            parts = [float(v) for v in args.center.split(",")]
-        except ValueError:
-            parts = []
-        if len(parts) != 3 or not all(math.isfinite(v) for v in parts):
-            raise CliError(f"perimeter-mav play: --center {args.center!r} must be LAT,LON,ALT_M")
-        center = (parts[0], parts[1], parts[2])
+    center = _parse_center(args.center, "play")
     if args.dry_run:
         from perimeter_mav.runner.outcome import first_order_reference
 
@@ -382,6 +380,47 @@ def _link_flags(p: argparse.ArgumentParser) -> None:
         metavar="URL",
         help="mirror both vehicles to a ground station and route its commands back, e.g. udpout:127.0.0.1:14550",
     )
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    """``perimeter-mav replay FLIGHT.tlog --scenario S.toml``: the game a telemetry log holds."""
+    from perimeter_mav.replay import ReplayError, replay_tlog
+    from perimeter_mav.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    center = _parse_center(args.center, "replay")
+    rec = _recorder(args, scenario)
+    try:
+        result = _recorded(
+            rec,
+            lambda r: replay_tlog(
+                args.tlog,
+                scenario,
+                defender_sysid=args.defender_sysid,
+                intruder_sysid=args.intruder_sysid,
+                center=center,
+                start_s=args.start_s,
+                recorder=r,
+                log=_log(args),
+            ),
+        )
+    except ReplayError as exc:
+        raise CliError(f"perimeter-mav replay: {exc}") from None
+    if args.rrd:
+        print(f"recording written to {args.rrd} (open it with: perimeter-mav view {args.rrd})")
+    return _finish(args, result)
+
+
+def _parse_center(text: str | None, command: str) -> tuple[float, float, float] | None:
+    if not text:
+        return None
+    try:
+        parts = [float(v) for v in text.split(",")]
+    except ValueError:
+        parts = []
+    if len(parts) != 3 or not all(math.isfinite(v) for v in parts):
+        raise CliError(f"perimeter-mav {command}: --center {text!r} must be LAT,LON,ALT_M")
+    return (parts[0], parts[1], parts[2])
 
 
 def _rerun_flags(p: argparse.ArgumentParser) -> None:
@@ -471,6 +510,31 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--dry-run", action="store_true", help="print the plan; arm nothing")
     play.add_argument("--quiet", action="store_true", help="only the outcome")
     play.set_defaults(func=_cmd_play)
+
+    replay = sub.add_parser(
+        "replay",
+        help="the game a telemetry log (.tlog) holds: trajectories, theta*, payoff, outcome, l_d / l_s",
+        description="Replay a flown game from a .tlog (this project's --tlog, or MAVProxy's / QGroundControl's) "
+        "as a result JSON and a Rerun recording (docs/logs-and-gcs.md).",
+        allow_abbrev=False,
+    )
+    replay.add_argument("tlog", metavar="FLIGHT.tlog", help="the telemetry log")
+    replay.add_argument("--scenario", required=True, metavar="SCENARIO.toml", help="the game that was played")
+    replay.add_argument("--defender-sysid", type=int, metavar="N", help="the defender's MAVLink system id")
+    replay.add_argument("--intruder-sysid", type=int, metavar="M", help="the intruder's MAVLink system id")
+    replay.add_argument(
+        "--center", metavar="LAT,LON,ALT_M", help="hemisphere centre (default: the scenario's)"
+    )
+    replay.add_argument(
+        "--start-s",
+        type=_finite,
+        metavar="S",
+        help="the game's start on the defender's boot clock (s), when it cannot be found in the log",
+    )
+    replay.add_argument("--json", metavar="PATH", help="write the result JSON here")
+    _rerun_flags(replay)
+    replay.add_argument("--quiet", action="store_true", help="only the outcome")
+    replay.set_defaults(func=_cmd_replay)
 
     view = sub.add_parser("view", help="open a saved Rerun recording", allow_abbrev=False)
     view.add_argument("path", help="the .rrd file")

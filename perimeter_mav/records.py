@@ -161,6 +161,8 @@ class GameResult:
     # what rode along on the links (docs/logs-and-gcs.md): the .tlog written, the ground-station router
     tlog: dict[str, Any] | None = None
     gcs: dict[str, Any] | None = None
+    # a game replayed from a .tlog: where it came from and how it was read (perimeter_mav.replay)
+    replay: dict[str, Any] | None = None
 
     @property
     def finished(self) -> bool:
@@ -207,6 +209,7 @@ class GameResult:
             "sim_args",
             "tlog",
             "gcs",
+            "replay",
         ):
             v = getattr(self, key)
             if v is not None:
@@ -246,6 +249,7 @@ class GameResult:
             sim_args=data.get("sim_args"),
             tlog=data.get("tlog"),
             gcs=data.get("gcs"),
+            replay=data.get("replay"),
         )
 
 
