@@ -1,5 +1,10 @@
 """MAVProxy as a ground station while the runner plays a game: real processes, real UDP, the real CLI.
 
+Three things are checked with MAVProxy itself: a ground station on the vehicles' own ports does not slow
+the runner (rates per link), a ground station behind ``play --gcs`` sees both vehicles and can take one
+over, and the .tlog MAVProxy wrote while the runner flew replays as the live game
+(``perimeter-mav replay``).
+
 Stream rates are per link (docs/sim-mavlink.md, "Ports and peers"): MAVProxy on a vehicle's ``--out`` port
 asks for its own rates (REQUEST_DATA_STREAM ALL at its ``streamrate``) and gets them on its link, while the
 runner's link keeps the rates the runner asked for. The test makes MAVProxy ask again in the middle of the
@@ -105,39 +110,55 @@ def positions_in(tlog: Path, sysid: int) -> list[int]:
     return out
 
 
-def test_mavproxy_on_both_out_ports_does_not_slow_the_runner(tmp_path):
-    scenario = small_scenario(tmp_path)
+@pytest.fixture(scope="module")
+def attached_game(tmp_path_factory) -> dict:
+    """One realtime game (x2) with MAVProxy on both vehicles' ``--out`` ports (two masters, one .tlog).
+
+    MAVProxy asks for 5 Hz of everything on both links right after the game starts; the runner writes its
+    own .tlog. Returns the paths and the live result.
+    """
+    tmp = tmp_path_factory.mktemp("attached")
+    scenario = small_scenario(tmp)
     d_home, a_home = sim_homes(load_scenario(scenario))
     ports = {"defender": free_udp_port(), "intruder": free_udp_port()}
     clock = ("--speedup", f"{SPEEDUP:g}")
+    paths = {
+        "scenario": scenario,
+        "gcs": tmp / "gcs.tlog",
+        "runner": tmp / "runner.tlog",
+        "out": tmp / "r.json",
+    }
     with sim_pair(
         sim_args("defender", d_home, *clock, "--out", f"127.0.0.1:{ports['defender']}"),
         sim_args("intruder", a_home, *clock, "--out", f"127.0.0.1:{ports['intruder']}"),
     ) as (d, a):
-        gcs = {}
+        mp = MavProxy(
+            f"udpin:127.0.0.1:{ports['defender']}",
+            tmp,
+            f"--master=udpin:127.0.0.1:{ports['intruder']}",
+            logfile=paths["gcs"],
+        )
         try:
-            for role, port in ports.items():
-                wd = tmp_path / role
-                wd.mkdir()
-                gcs[role] = MavProxy(f"udpin:127.0.0.1:{port}", wd, logfile=wd / "gcs.tlog")
-            for mp in gcs.values():
-                mp.wait_for("online system", 30)
-            out = tmp_path / "result.json"
-            proc = start_play(scenario, d.url, a.url, out, "--tlog", str(tmp_path / "runner.tlog"))
+            mp.wait_for("Detected vehicle 1:1", 30)
+            mp.wait_for("Detected vehicle 2:1", 30)
+            proc = start_play(scenario, d.url, a.url, paths["out"], "--tlog", str(paths["runner"]))
             try:
                 wait_line(proc, "game start")
-                for mp in gcs.values():
-                    mp.send("set streamrate 5")  # MAVProxy asks for 5 Hz of every stream, now
+                mp.send("set streamrate 5")  # MAVProxy asks for 5 Hz of every stream on its first link...
+                mp.send("set streamrate2 5")  # ... and on its second, now
                 stdout, stderr = finish(proc)
             finally:
                 if proc.poll() is None:
                     os.killpg(proc.pid, signal.SIGKILL)
                     proc.wait()
         finally:
-            for mp in gcs.values():
-                mp.stop()
+            mp.stop()
     assert proc.returncode == 0, stdout + stderr
-    result = json.loads(out.read_text())
+    return {**paths, "result": json.loads(paths["out"].read_text())}
+
+
+def test_mavproxy_on_both_out_ports_does_not_slow_the_runner(attached_game):
+    result = attached_game["result"]
     assert result["winner"] == "intruder" and result["terminal_event"] == "breach"
     loop = result["loop"]
     # the loop ran at its rate for the whole game (the vehicles' clock runs SPEEDUP times the wall clock)
@@ -146,19 +167,79 @@ def test_mavproxy_on_both_out_ports_does_not_slow_the_runner(tmp_path):
     # and it decided on fresh states: the runner's 50 Hz positions, not MAVProxy's 5 Hz (whose median age
     # would be 100 ms and more); the margin covers a loaded machine at x2
     assert loop["setpoint_age_ms_median"] < 60.0, loop
-    # MAVProxy got what it asked for on its own link: 5 Hz from game start (its tlog, pymavlink's reader),
-    # while the runner's link carried what the runner asked for over the same stretch (the runner's --tlog):
-    # 50 Hz from the copter, 25 Hz from the rover (ArduPilot Rover's cap, docs/runner.md)
+    # MAVProxy got what it asked for on its own links: 5 Hz from game start (its tlog, pymavlink's reader),
+    # while the runner's links carried what the runner asked for over the same stretch (the runner's
+    # --tlog): 50 Hz from the copter, 25 Hz from the rover (ArduPilot Rover's cap, docs/runner.md)
     for role, sysid, ours_ms in (("defender", 1, 20), ("intruder", 2, 40)):
-        stamps = positions_in(tmp_path / role / "gcs.tlog", sysid)
+        stamps = positions_in(attached_game["gcs"], sysid)
         gaps = [b - a for a, b in itertools.pairwise(stamps)]
         assert statistics.median(gaps[-10:]) == pytest.approx(200, abs=10), (role, gaps[-20:])
         switched = next(i for i in range(len(gaps) - 4) if all(g == 200 for g in gaps[i : i + 4]))
         t_from = stamps[switched]
-        ours = [t for t in positions_in(tmp_path / "runner.tlog", sysid) if t_from <= t <= t_from + 2000]
+        ours = [t for t in positions_in(attached_game["runner"], sysid) if t_from <= t <= t_from + 2000]
         ours_gaps = [b - a for a, b in itertools.pairwise(ours)]
         assert statistics.median(ours_gaps) == ours_ms, (role, ours_gaps)
         assert len(ours_gaps) >= 2000 // ours_ms - 2, (role, len(ours_gaps))
+
+
+def replay_cli(tlog: Path, scenario: Path, out: Path) -> dict:
+    proc = subprocess.run(
+        [
+            *(sys.executable, "-m", "perimeter_mav.cli", "replay", str(tlog), "--scenario", str(scenario)),
+            *("--json", str(out), "--quiet"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        cwd=REPO,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return json.loads(out.read_text())
+
+
+def check_replay_against_live(r: dict, live: dict, *, start_found: bool) -> None:
+    """The tolerance of docs/logs-and-gcs.md ("How close a replay is"), from the run's own measurements.
+
+    The runner paired the newest states it had, up to ``state_skew_ms_max`` apart; the replay pairs them at
+    equal vehicle time, up to its clock offset's uncertainty ``u`` off: the players' positions differ by
+    at most (v_D + v_A) (skew + u), so l_d / R by that over R, plus 5 mm / R of interpolation between samples
+    (the chord of 0.2 m of arc on R = 3 m is 1.7 mm). The final instant: the runner stamps a state with its
+    loop's time, which runs ahead of the state by its age (at most ``setpoint_age_ms_max``); a start found
+    from the motion is good to one loop period.
+    """
+    s = live["scenario"]
+    v = s["defender_speed_mps"] + s["intruder_speed_mps"]
+    skew = live["loop"]["state_skew_ms_max"] / 1000.0
+    age = live["loop"]["setpoint_age_ms_max"] / 1000.0
+    u = r["replay"]["clock_offset_uncertainty_ms"] / 1000.0
+    assert r["winner"] == live["winner"] and r["terminal_event"] == live["terminal_event"]
+    assert abs(r["l_d_over_R"] - live["l_d_over_R"]) <= v * (skew + u) / live["R"] + 0.005 / live["R"]
+    dt = (1.0 / s["loop_rate_hz"]) if start_found else 0.0
+    assert abs(r["t_final_s"] - live["t_final_s"]) <= age + u + dt + 0.01
+    assert r["first_order"] == live["first_order"]
+
+
+def test_replay_of_mavproxys_own_tlog_is_the_live_game(attached_game, tmp_path):
+    """A .tlog MAVProxy wrote (``--logfile``) while the runner flew the vehicles: another observer's log."""
+    live = attached_game["result"]
+    r = replay_cli(attached_game["gcs"], attached_game["scenario"], tmp_path / "replay.json")
+    assert (r["replay"]["defender_sysid"], r["replay"]["intruder_sysid"]) == (1, 2)
+    assert r["replay"]["start_from"].startswith("motion from the start points")  # no runner frames in it
+    assert r["replay"]["clock_offset_from"].startswith("arrival times")
+    check_replay_against_live(r, live, start_found=True)
+
+
+def test_replay_of_the_runners_realtime_tlog_is_the_live_game(attached_game, tmp_path):
+    live = attached_game["result"]
+    r = replay_cli(attached_game["runner"], attached_game["scenario"], tmp_path / "replay.json")
+    assert r["replay"]["start_from"].startswith("the runner's first game setpoint")
+    check_replay_against_live(r, live, start_found=False)
+    # two observers of one flight agree with each other: only the clocks' uncertainties part them
+    other = replay_cli(attached_game["gcs"], attached_game["scenario"], tmp_path / "other.json")
+    s = live["scenario"]
+    v = s["defender_speed_mps"] + s["intruder_speed_mps"]
+    u = (r["replay"]["clock_offset_uncertainty_ms"] + other["replay"]["clock_offset_uncertainty_ms"]) / 1000
+    assert abs(r["l_d_over_R"] - other["l_d_over_R"]) <= v * u / live["R"] + 0.005 / live["R"]
 
 
 def test_mavproxy_behind_gcs_sees_both_vehicles_and_takes_one_over(tmp_path):
