@@ -12,6 +12,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 __all__ = ["MAV_CMD_LOCKSTEP_ADVANCE", "mavlink2", "signing_key_from_text"]
 
 MAV_CMD_LOCKSTEP_ADVANCE = 31010  # MAV_CMD_USER_1: perimeter-sim's lockstep advance (param1 = seconds)
+MAV_CMD_LOCKSTEP_RESET = 31011  # MAV_CMD_USER_2: perimeter-sim back to boot (lockstep), at a home, reseeded
 
 SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01, the MAVLink 2 signing timestamp epoch
 

@@ -11,12 +11,14 @@ import math
 import socket
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from perimeter_mav.geo import GeoError, GeoOrigin
 from perimeter_mav.mavwire import SigningKeyError, signing_key_from_text
 from sim.autopilot.params import ParamError
+from sim.autopilot.protocol import VehicleProtocol, VehicleSetup
 from sim.clock import LockstepClock, RealtimeClock
 from sim.mavlink_io import ServerConfig, VehicleServer, build_stack
 
@@ -139,6 +141,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--physics-hz", type=_positive, default=1000.0, help="physics rate in Hz (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="model seed (default 0; also the turbulence seed)")
     p.add_argument(
+        "--thrust-scale",
+        type=_positive,
+        default=1.0,
+        metavar="X",
+        help="quad: multiply the rotors' thrust coefficient (a motor tolerance; default 1)",
+    )
+    p.add_argument(
+        "--motor-tau-scale",
+        type=_positive,
+        default=1.0,
+        metavar="X",
+        help="quad: multiply the motor time constant (default 1)",
+    )
+    p.add_argument(
         "--fdm", choices=("native", "jsbsim"), default="native", help="quad flight dynamics (default native)"
     )
     p.add_argument(
@@ -162,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _make_model(args: argparse.Namespace) -> object:
+def _make_model(args: argparse.Namespace, setup: VehicleSetup, *, warm: bool = True) -> Any:
     if args.stand_in_model:
         from sim.autopilot._kinematic import KinematicVehicle
 
@@ -176,15 +192,25 @@ def _make_model(args: argparse.Namespace) -> object:
         from sim.wind import parse_wind
 
         try:
-            wind = parse_wind(args.wind, default_seed=args.seed)
+            wind = parse_wind(args.wind, default_seed=setup.seed)
         except ValueError as exc:
             raise CliError(f"--wind: {exc}") from exc
-    common = {"airframe": args.airframe, "physics_hz": args.physics_hz, "seed": args.seed}
+    common: dict[str, Any] = {"airframe": args.airframe, "physics_hz": args.physics_hz, "seed": setup.seed}
     try:
+        if args.vehicle == "quad" and (setup.thrust_scale != 1.0 or setup.motor_tau_scale != 1.0):
+            from sim.dynamics.airframe import load_quad_airframe
+
+            base = load_quad_airframe(args.airframe or "quad_paper")
+            common["params"] = {
+                "thrust_coeff_n_per_radps2": base.thrust_coeff_n_per_radps2 * setup.thrust_scale,
+                "motor_time_constant_s": base.motor_time_constant_s * setup.motor_tau_scale,
+            }
         model = make_vehicle(args.vehicle, fdm=args.fdm, wind=wind, **common)
-        # compile/load the jitted step on a throwaway instance so the first tick after "ready" is fast
-        warm = make_vehicle(args.vehicle, **common)
-        warm.step(warm.physics_dt_s)
+        if (
+            warm
+        ):  # compile/load the jitted step on a throwaway instance so the first tick after "ready" is fast
+            spare = make_vehicle(args.vehicle, airframe=args.airframe, physics_hz=args.physics_hz)
+            spare.step(spare.physics_dt_s)
     except (KeyError, ValueError, OSError) as exc:
         raise CliError(f"cannot build the {args.vehicle} model: {exc}") from exc
     return model
@@ -224,7 +250,7 @@ def _configure(args: argparse.Namespace) -> VehicleServer:
         raise CliError(f"--sysid {sysid}: accepted 1..250")
     lat, lon, alt, heading = args.home
     try:
-        origin = GeoOrigin(lat, lon, alt)
+        GeoOrigin(lat, lon, alt)  # a bad home fails here, before the (slower) model build
     except GeoError as exc:
         raise CliError(str(exc)) from exc
     key = None
@@ -234,26 +260,46 @@ def _configure(args: argparse.Namespace) -> VehicleServer:
         except SigningKeyError as exc:
             raise CliError(str(exc)) from exc
     _check_params(args)  # before the (slower) model build, so a typo fails fast
-    model = _make_model(args)
-    model.reset(np.zeros(3), math.radians(heading))  # type: ignore[attr-defined]
-    try:
-        protocol = build_stack(
+    boot = VehicleSetup((lat, lon, alt, heading), args.seed, args.thrust_scale, args.motor_tau_scale)
+
+    def build(setup: VehicleSetup, *, warm: bool = False) -> VehicleProtocol:
+        """The vehicle as the command line describes it, at ``setup``'s home and seed (boot and reset)."""
+        s_lat, s_lon, s_alt, s_heading = setup.home
+        try:
+            s_origin = GeoOrigin(s_lat, s_lon, s_alt)
+        except GeoError as exc:
+            raise ValueError(str(exc)) from exc
+        model = _make_model(args, setup, warm=warm)
+        model.reset(np.zeros(3), math.radians(s_heading))
+        return build_stack(
             model,
             autopilot=args.autopilot,
-            home=origin,
+            home=s_origin,
             instance=args.instance,
             lockstep=args.lockstep,
             params=dict(args.param),
             sysid=sysid,
             ready_after_s=args.ready_after,
         )
+
+    try:
+        protocol = build(boot, warm=True)
     except ParamError as exc:
         raise CliError(f"--param: {exc}") from exc
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
     outs = [_resolve(host, p) for host, p in args.out]
     clock = LockstepClock() if args.lockstep else RealtimeClock(args.speedup)
+
+    def rebuild(setup: VehicleSetup) -> VehicleProtocol:
+        try:
+            return build(setup)
+        except CliError as exc:  # a bad reset: refused with the reason, the vehicle keeps running
+            raise ValueError(str(exc)) from exc
+
     try:
         config = ServerConfig((args.host, port), outs, key, exit_on_eof_fd=0 if args.exit_on_eof else None)
-        return VehicleServer(protocol, clock, config)
+        return VehicleServer(protocol, clock, config, rebuild=rebuild)
     except OSError as exc:
         raise CliError(f"cannot listen on udp {args.host}:{port}: {exc.strerror or exc}") from exc
 

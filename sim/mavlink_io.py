@@ -19,7 +19,7 @@ import signal
 import socket
 import struct
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,10 +36,13 @@ from sim.autopilot.flavour import (
 )
 from sim.autopilot.protocol import (
     MAV_CMD_LOCKSTEP_ADVANCE,
+    MAV_CMD_LOCKSTEP_RESET,
     Advance,
     Reply,
+    Reset,
     StreamSchedule,
     VehicleProtocol,
+    VehicleSetup,
 )
 from sim.clock import LockstepClock, RealtimeClock
 from sim.vehicle import VehicleState
@@ -175,7 +178,11 @@ class VehicleServer:
         protocol: VehicleProtocol,
         clock: RealtimeClock | LockstepClock,
         config: ServerConfig,
+        *,
+        rebuild: Callable[[VehicleSetup], VehicleProtocol] | None = None,
     ):
+        """``rebuild`` makes the vehicle anew as at boot with another home / seed (the lockstep reset)."""
+        self.rebuild = rebuild
         self.protocol = protocol
         self.ap: Autopilot = protocol.ap
         self.clock = clock
@@ -338,8 +345,39 @@ class VehicleServer:
                 self._send_all([r.msg])
             else:
                 self._send_peer(addr, peer, [r.msg])
-        if advance is not None:
+        if isinstance(advance, Reset):
+            self._reset(advance, addr)
+        elif advance is not None:
             self._advance(advance, addr, peer)
+
+    def _reset(self, directive: Reset, addr: Address) -> None:
+        """Lockstep reset: the whole vehicle as at boot at the new home, reseeded; links forgotten.
+
+        Time 0, disarmed, landed, parameters and stream rates as the command line set them, every link but
+        the ``--out``s forgotten: a game played after it gives, bit for bit, what a fresh process gives.
+        """
+        result = MAV_RESULT_ACCEPTED
+        if self.rebuild is None:
+            result = MAV_RESULT_FAILED
+        else:
+            try:
+                protocol = self.rebuild(directive.setup)
+            except (ValueError, KeyError, OSError) as exc:
+                self.ap.say(f"Reset failed: {exc}"[:50], MAV_SEVERITY_WARNING)
+                self._send_all(self.protocol.drain_statustexts())
+                result = MAV_RESULT_FAILED
+            else:
+                self.protocol, self.ap = protocol, protocol.ap
+                self.encoder = TelemetryEncoder(protocol, signing=self.signing)
+                self.peers = {a: self._new_peer(fixed=True) for a, p in self.peers.items() if p.fixed}
+                self.counters = RxCounters()
+                self._last_sig_warn_s = -math.inf
+                self._sig_dropped_reported = 0
+                self._emit_due()  # the t = 0 telemetry to the --out listeners, as at boot
+        ack = mav.MAVLink_command_ack_message(
+            MAV_CMD_LOCKSTEP_RESET, result, 0, 0, directive.target_system, directive.target_component
+        )
+        self._send_bytes(TelemetryEncoder(self.protocol, signing=self.signing).pack(ack), addr)
 
     def _advance_ack(self, adv: Advance, result: int, frames: int) -> mav.MAVLink_message:
         """The advance's COMMAND_ACK: result_param2 = sim time (ms), progress = frames of the interval."""

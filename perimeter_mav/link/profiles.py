@@ -62,6 +62,10 @@ class AutopilotProfile:
     #: the runner trims the commanded speed by the speed the vehicle reports (a stack whose own speed loop
     #: does not hold the commanded speed)
     speed_trim: bool = False
+    #: a ground vehicle that cannot turn on the spot is lined up behind its start point, along its first
+    #: move, before the game (``[intruder] approach_m``); only where its position control can then reach the
+    #: start point within the start tolerance (ArduPilot Rover stops within WP_RADIUS, 2 m, of a target)
+    line_up: bool = False
 
     @property
     def flavour(self) -> str:
@@ -145,6 +149,7 @@ PX4_ROVER = AutopilotProfile(
     # hold a velocity setpoint's speed only as well as their speed loop is tuned: the SIH ackermann rover
     # (RO_SPEED_P 0.001, feed-forward only) drove 1.3 m/s for 0.8 commanded. Velocity, trimmed.
     speed_trim=True,
+    line_up=True,  # the SIH ackermann rover lost 3 s turning round at the start without it
 )
 PROFILES: dict[str, AutopilotProfile] = {
     p.key: p for p in (ARDUPILOT_COPTER, ARDUPILOT_ROVER, PX4_MULTICOPTER, PX4_ROVER)

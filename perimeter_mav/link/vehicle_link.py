@@ -47,6 +47,7 @@ from perimeter_mav.mavwire import (
     ARDUCOPTER_MODES,
     ARDUROVER_MODES,
     MAV_CMD_LOCKSTEP_ADVANCE,
+    MAV_CMD_LOCKSTEP_RESET,
     SIGNING_EPOCH_UNIX_S,
     mavlink2,
     px4_custom_mode,
@@ -690,8 +691,12 @@ class VehicleLink:
         *,
         timeout_s: float = 0.5,
         retries: int = 3,
-    ) -> object:
+        as_int: tuple[int, int, int] | None = None,
+    ) -> Message:
         """Send COMMAND_LONG and wait for its ACK (retrying with the confirmation counter).
+
+        ``as_int = (frame, x, y)`` sends COMMAND_INT instead: params 1-4 and 7 (z) as given, x and y integers
+        (latitude / longitude in 1e7 degrees).
 
         A refusal raises :class:`CommandRefusedError` carrying the autopilot's reason (the STATUSTEXT that
         came with it). No answer: :class:`SigningError`, :class:`NoListenerError`, :class:`LinkLostError`
@@ -710,7 +715,13 @@ class VehicleLink:
 
         for attempt in range(retries + 1):
             self.acks.pop(command, None)
-            self.send(self.mav.command_long_encode(sysid, compid, command, attempt, *p))
+            if as_int is None:
+                self.send(self.mav.command_long_encode(sysid, compid, command, attempt, *p))
+            else:
+                frame, x, y = as_int
+                self.send(
+                    self.mav.command_int_encode(sysid, compid, frame, command, 0, 0, *p[:4], x, y, p[6])
+                )
             got = self._wait_answer(timeout_s, ack)
             if got is None:
                 continue
@@ -802,6 +813,27 @@ class VehicleLink:
     def takeoff(self, alt_m: float) -> None:
         """MAV_CMD_NAV_TAKEOFF to ``alt_m`` above home (ArduPilot semantics of param 7)."""
         self.command_long(M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan, math.nan, alt_m))
+
+    def reset_lockstep_vehicle(
+        self,
+        home: tuple[float, float, float, float],
+        *,
+        seed: int = 0,
+        thrust_scale: float = 1.0,
+        motor_tau_scale: float = 1.0,
+    ) -> None:
+        """perimeter-sim in lockstep back to boot at ``home`` (lat, lon, alt, heading), reseeded.
+
+        MAV_CMD_USER_2 (31011) as COMMAND_INT (docs/sim-mavlink.md, "Reset"); the vehicle forgets every link,
+        this one included: close it and connect anew for the next game.
+        """
+        lat, lon, alt, heading = home
+        self.command_long(
+            MAV_CMD_LOCKSTEP_RESET,
+            (heading, float(seed), thrust_scale, motor_tau_scale, 0.0, 0.0, alt),
+            as_int=(M.MAV_FRAME_GLOBAL, round(lat * 1e7), round(lon * 1e7)),
+            timeout_s=2.0,
+        )
 
     def run_prearm_checks(self) -> None:
         """MAV_CMD_RUN_PREARM_CHECKS: the autopilot reports what fails as STATUSTEXT (best effort)."""

@@ -14,7 +14,7 @@ from perimeter_mav.geo import GeoOrigin
 from perimeter_mav.link.vehicle_link import LocalState, VehicleLink
 from perimeter_mav.records import GameResult
 from perimeter_mav.runner.game_runner import GameRunner
-from perimeter_mav.runner.processes import sim_pair
+from perimeter_mav.runner.processes import SimPool, SimProcess, VehicleStart, sim_pair
 from perimeter_mav.scenario import Scenario
 from perimeter_mav.telemetry.base import Recorder
 
@@ -104,16 +104,25 @@ def run_sim_game(
     defender_args: tuple[str, ...] = (),
     intruder_args: tuple[str, ...] = (),
     sensors: tuple[Sensor | None, Sensor | None] = (None, None),
+    seed: int = 0,
+    thrust_scale: float = 1.0,
+    motor_tau_scale: float = 1.0,
+    pool: SimPool | None = None,
 ) -> GameResult:
-    """Start two perimeter-sim processes, play the scenario on them, stop them.
+    """Play the scenario on two perimeter-sim processes: fresh ones, or a ``pool``'s pair reset for it.
+
+    Without a pool (or in realtime) the processes are started for this game and stopped after it; with one
+    (lockstep) they come from it, reset to this game's start.
 
     ``extra_sim_args`` go to both vehicles, ``defender_args`` / ``intruder_args`` to one (e.g.
-    ``("--fdm=jsbsim",)`` for the defender: the rover has one model only).
+    ``("--fdm=jsbsim",)`` for the defender: the rover has one model only). ``seed`` is both vehicles' model
+    seed (the wind's too, unless the wind spec pins its own); ``thrust_scale`` / ``motor_tau_scale`` are
+    the defender's motor tolerances. A game on a reset pair gives, bit for bit, the result of a fresh pair.
     """
-    d_home, a_home = sim_homes(s)
+    d_home, a_home = start_homes(s)
     clock = ["--lockstep"] if lockstep else ["--speedup", f"{speedup:g}"]
     intruder_vehicle = "rover" if s.intruder_vehicle == "rover" else "quad"
-    d_args = [
+    d_static = [
         "--vehicle",
         "quad",
         "--autopilot",
@@ -122,12 +131,11 @@ def run_sim_game(
         "0",
         "--sysid",
         "1",
-        f"--home={d_home}",
         *clock,
         *extra_sim_args,
         *defender_args,
     ]
-    a_args = [
+    a_static = [
         "--vehicle",
         intruder_vehicle,
         "--autopilot",
@@ -136,21 +144,27 @@ def run_sim_game(
         "1",
         "--sysid",
         "2",
-        f"--home={a_home}",
         *clock,
         *extra_sim_args,
         *intruder_args,
     ]
-    with sim_pair(d_args, a_args) as (dp, ap):
-        log(
-            f"vehicles up: defender {dp.url}, intruder {ap.url} ({'lockstep' if lockstep else f'x{speedup:g}'})"
-        )
+    d_setup = VehicleStart(home_arg(d_home), seed, thrust_scale, motor_tau_scale)
+    a_setup = VehicleStart(home_arg(a_home), seed)
+
+    def play(dp: SimProcess, ap: SimProcess) -> GameResult:
+        how = "lockstep" if lockstep else f"x{speedup:g}"
+        log(f"vehicles up: defender {dp.url}, intruder {ap.url} ({how})")
         result = play_on_links(
             s, dp.url, ap.url, lockstep=lockstep, recorder=recorder, log=log, warn=warn, sensors=sensors
         )
         result.autopilot = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
         result.vehicles = {"defender": dp.ready_line, "intruder": ap.ready_line}
         return result
+
+    if pool is not None and lockstep:
+        return pool.play((d_static, d_setup), (a_static, a_setup), play)
+    with sim_pair([*d_static, *d_setup.args()], [*a_static, *a_setup.args()]) as (dp, ap):
+        return play(dp, ap)
 
 
 def run_sitl_game(

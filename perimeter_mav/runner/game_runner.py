@@ -486,13 +486,13 @@ class GameRunner:
         return d0, a0
 
     def _approach_point(self, d0: FloatArray, a0: FloatArray) -> FloatArray | None:
-        """Where a ground intruder lines up: ``approach_m`` behind its start point, against its first move.
+        """Where a ground intruder lines up (profiles with ``line_up``): ``approach_m`` behind its start point.
 
-        The first move is what the intruder's strategy decides at the start configuration (asked of a
-        fresh instance, so the game's strategy keeps no trace of it). None: no approach (air intruder, or
-        ``[intruder] approach_m = 0``).
+        Behind along its first move: what the intruder's strategy decides at the start configuration (asked
+        of a fresh instance, so the game's strategy keeps no trace of it). None: no approach (air intruder,
+        a profile without ``line_up``, or ``[intruder] approach_m = 0``).
         """
-        if self.a.is_air or self.s.approach_m <= 0:
+        if self.a.is_air or self.s.approach_m <= 0 or not self.a.p.line_up:
             return None
         probe = make_strategy("intruder", self.s.intruder_strategy, self.params)
         cmd = probe.decide(Observation(0.0, d0, np.array([a0[0], a0[1], 0.0])))

@@ -17,9 +17,11 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
+_R = TypeVar("_R")
 _READY = re.compile(r"perimeter-sim ready: .* udp=(?P<host>[\d.]+):(?P<port>\d+)")
 
 
@@ -124,3 +126,121 @@ def sim_pair(
     finally:
         a.stop()
         d.stop()
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleStart:
+    """What differs between games on one vehicle process: its home, seed and motor tolerances.
+
+    ``home`` is ``LAT,LON,ALT,HEADING`` as ``--home`` takes it. Everything else of a vehicle's command line
+    stays the same for the process's life; these a lockstep reset changes (docs/sim-mavlink.md, "Reset").
+    """
+
+    home: str
+    seed: int = 0
+    thrust_scale: float = 1.0
+    motor_tau_scale: float = 1.0
+
+    def args(self) -> list[str]:
+        """The command-line options of a fresh process started this way."""
+        out = [f"--home={self.home}", f"--seed={self.seed}"]
+        if self.thrust_scale != 1.0:
+            out.append(f"--thrust-scale={self.thrust_scale!r}")
+        if self.motor_tau_scale != 1.0:
+            out.append(f"--motor-tau-scale={self.motor_tau_scale!r}")
+        return out
+
+    def home_tuple(self) -> tuple[float, float, float, float]:
+        """``(lat_deg, lon_deg, alt_m, heading_deg)``."""
+        lat, lon, alt, heading = (float(v) for v in self.home.split(","))
+        return lat, lon, alt, heading
+
+
+class SimPool:
+    """Lockstep perimeter-sim pairs kept between games: one pair per distinct pair of command lines.
+
+    :meth:`play` takes the pair for the two static command lines (starting it the first time), resets both
+    vehicles to the game's :class:`VehicleStart` over MAVLink, and runs the game on them. A pair whose game
+    raised, or ended without its own terminal event (aborted, link lost, interrupted), is stopped and
+    replaced next time. :meth:`close` stops them all. Reuse saves the start of two processes per game (the
+    Python start and the numba caches, about 2-3 s here); a game on a reset pair gives, bit for bit, the
+    result of a fresh one (tests/loopback/test_sim_reset.py).
+    """
+
+    def __init__(self) -> None:
+        self._pairs: dict[tuple[tuple[str, ...], tuple[str, ...]], tuple[SimProcess, SimProcess]] = {}
+        self.started = 0  # pairs started (a pool that works starts few)
+        self.reused = 0  # games played on a pair that had played before
+
+    def play(
+        self,
+        defender: tuple[Sequence[str], VehicleStart],
+        intruder: tuple[Sequence[str], VehicleStart],
+        game: Callable[[SimProcess, SimProcess], _R],
+    ) -> _R:
+        """Run ``game(defender_process, intruder_process)`` on the pool's pair for these command lines."""
+        key = (tuple(defender[0]), tuple(intruder[0]))
+        pair = self._pairs.pop(key, None)
+        if pair is not None and all(p.proc.poll() is None for p in pair):
+            try:
+                for proc, (_, start) in zip(pair, (defender, intruder), strict=True):
+                    _reset(proc, start)
+                self.reused += 1
+            except Exception:
+                _stop_pair(pair)
+                pair = None
+        elif pair is not None:
+            _stop_pair(pair)
+            pair = None
+        if pair is None:
+            d = start_sim("defender", [*defender[0], *defender[1].args()])
+            try:
+                a = start_sim("intruder", [*intruder[0], *intruder[1].args()])
+            except BaseException:
+                d.stop()
+                raise
+            pair = (d, a)
+            self.started += 1
+        healthy = False
+        try:
+            result = game(*pair)
+            healthy = getattr(result, "error", None) is None
+            return result
+        finally:
+            if healthy:
+                self._pairs[key] = pair
+            else:
+                _stop_pair(pair)
+
+    def close(self) -> None:
+        """Stop every pair."""
+        while self._pairs:
+            _, pair = self._pairs.popitem()
+            _stop_pair(pair)
+
+    def __enter__(self) -> SimPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _stop_pair(pair: tuple[SimProcess, SimProcess]) -> None:
+    for p in reversed(pair):
+        p.stop()
+
+
+def _reset(proc: SimProcess, start: VehicleStart) -> None:
+    """Reset one lockstep vehicle to ``start`` over MAVLink (a short-lived link: the reset forgets it)."""
+    from perimeter_mav.link.vehicle_link import VehicleLink
+
+    link = VehicleLink(proc.url, name=proc.name)
+    try:
+        link.reset_lockstep_vehicle(
+            start.home_tuple(),
+            seed=start.seed,
+            thrust_scale=start.thrust_scale,
+            motor_tau_scale=start.motor_tau_scale,
+        )
+    finally:
+        link.close()

@@ -32,6 +32,7 @@ from sim.vehicle import MotionRef, VehicleState
 
 MsgId = int
 MAV_CMD_LOCKSTEP_ADVANCE = mav.MAV_CMD_USER_1  # 31010
+MAV_CMD_LOCKSTEP_RESET = mav.MAV_CMD_USER_2  # 31011
 COMP_AUTOPILOT = mav.MAV_COMP_ID_AUTOPILOT1
 LOCKSTEP_MAX_ADVANCE_S = 3600.0
 #: Targets beyond these magnitudes are dropped as nonsense (as a real EKF-bounded stack would refuse them).
@@ -134,6 +135,29 @@ class Reply:
 
     msg: mav.MAVLink_message
     to_all: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleSetup:
+    """What a lockstep reset may change from the command line's boot: home, seed, two airframe scales.
+
+    ``home`` is ``(lat_deg, lon_deg, alt_m, heading_deg)``; ``thrust_scale`` multiplies the rotors' thrust
+    coefficient and ``motor_tau_scale`` the motor time constant (the experiments' motor tolerances).
+    """
+
+    home: tuple[float, float, float, float]
+    seed: int = 0
+    thrust_scale: float = 1.0
+    motor_tau_scale: float = 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class Reset:
+    """Lockstep directive for the I/O layer: rebuild the vehicle as at boot with ``setup``, then ACK."""
+
+    setup: VehicleSetup
+    target_system: int
+    target_component: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -276,7 +300,7 @@ class VehicleProtocol:
     # -- dispatch ---------------------------------------------------------------------------------------
     def handle(
         self, msg: mav.MAVLink_message, streams: StreamSchedule | None = None
-    ) -> tuple[list[Reply], Advance | None]:
+    ) -> tuple[list[Reply], Advance | Reset | None]:
         """Handle one decoded message; returns replies and an optional lockstep advance.
 
         ``streams`` is the schedule of the link the message came in on: SET_MESSAGE_INTERVAL,
@@ -310,21 +334,54 @@ class VehicleProtocol:
         )
         return [Reply(m, to_all=True) for m in self.drain_statustexts()] + [Reply(ack)]
 
-    def _on_command_long(self, msg: mav.MAVLink_message) -> tuple[list[Reply], Advance | None]:
+    def _on_command_long(self, msg: mav.MAVLink_message) -> tuple[list[Reply], Advance | Reset | None]:
         if not self._for_me(msg.target_system, msg.target_component):
             return [], None
         p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
         return self._command(msg, msg.command, p, None)
 
-    def _on_command_int(self, msg: mav.MAVLink_message) -> tuple[list[Reply], Advance | None]:
+    def _on_command_int(self, msg: mav.MAVLink_message) -> tuple[list[Reply], Advance | Reset | None]:
         if not self._for_me(msg.target_system, msg.target_component):
             return [], None
+        if msg.command == MAV_CMD_LOCKSTEP_RESET:
+            return self._reset(
+                msg,
+                msg.x * 1e-7,
+                msg.y * 1e-7,
+                float(msg.z),
+                (msg.param1, msg.param2, msg.param3, msg.param4),
+            )
         p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
         return self._command(msg, msg.command, p, msg.frame)
 
+    def _reset(
+        self,
+        msg: mav.MAVLink_message,
+        lat: float,
+        lon: float,
+        alt: float,
+        p: tuple[float, float, float, float],
+    ) -> tuple[list[Reply], Reset | None]:
+        """The lockstep reset, MAV_CMD_USER_2 as COMMAND_INT (docs/sim-mavlink.md, "Reset").
+
+        x, y = home lat, lon (1e7 deg), z = alt (m AMSL); param1 heading (deg), param2 seed, param3 thrust
+        scale, param4 motor time-constant scale (0: 1.0). Lockstep only.
+        """
+        cmd = MAV_CMD_LOCKSTEP_RESET
+        if not self.lockstep:
+            return self._ack(msg, cmd, Outcome(MAV_RESULT_DENIED, "Reset: only in lockstep")), None
+        heading, seed, kf, tau = p
+        kf = 1.0 if kf == 0 else kf
+        tau = 1.0 if tau == 0 else tau
+        ok = all(math.isfinite(v) for v in (lat, lon, alt, heading, seed, kf, tau))
+        if not ok or abs(lat) > 90 or abs(lon) > 180 or kf <= 0 or tau <= 0 or seed < 0 or seed != int(seed):
+            return self._ack(msg, cmd, Outcome(MAV_RESULT_DENIED, "Reset: bad home, seed or scale")), None
+        setup = VehicleSetup((lat, lon, alt, heading), int(seed), kf, tau)
+        return [], Reset(setup, msg.get_srcSystem(), msg.get_srcComponent())
+
     def _command(
         self, msg: mav.MAVLink_message, cmd: int, p: tuple[float, ...], frame: int | None
-    ) -> tuple[list[Reply], Advance | None]:
+    ) -> tuple[list[Reply], Advance | Reset | None]:
         self.counters["commands"] += 1
         ap = self.ap
         if cmd == MAV_CMD_LOCKSTEP_ADVANCE:
