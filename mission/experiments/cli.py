@@ -25,7 +25,7 @@ from typing import Any
 from tqdm import tqdm
 
 from mission.experiments import compare, scale
-from mission.experiments.runs import RunSpec, execute, worker_init
+from mission.experiments.runs import RunSpec, execute, worker_init, worker_pool
 from mission.experiments.store import ResultStore, write_csv
 
 DEFAULT_TRIALS = {("scale", "point"): 1, ("scale", "sim"): 3, ("compare", "point"): 1, ("compare", "sim"): 1}
@@ -44,8 +44,14 @@ def run_specs(
     workers: int,
     desc: str,
     on_row: Callable[[dict[str, Any]], None] | None = None,
+    dask: str | None = None,
 ) -> tuple[int, int, bool]:
-    """Run every spec not yet done; returns (ok, failed, interrupted). Rows are stored as they finish."""
+    """Run every spec not yet done; returns (ok, failed, interrupted). Rows are stored as they finish.
+
+    ``dask``: the address of a running ``dask.distributed`` scheduler: every run is a task on its workers
+    (each keeps its own pool of vehicles); rows come back here and are appended to the store by this
+    process. Otherwise local: ``workers`` processes, or this one.
+    """
     done = store.done_keys()
     todo = [s for s in specs if s.key not in done]
     ok = failed = 0
@@ -68,11 +74,16 @@ def run_specs(
             on_row(row)
 
     try:
-        if workers <= 1 or len(todo) <= 1:
-            for spec in todo:
-                take(execute(spec, str(store.dir)))
-                if interrupted:
-                    break
+        if dask is not None:
+            _run_dask(todo, store, dask, take)
+        elif workers <= 1 or len(todo) <= 1:
+            try:
+                for spec in todo:
+                    take(execute(spec, str(store.dir)))
+                    if interrupted:
+                        break
+            finally:
+                worker_pool().close()
         else:
             _run_pool(todo, store, workers, take)
     except KeyboardInterrupt:
@@ -117,6 +128,44 @@ def _run_pool(
         raise
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskError(RuntimeError):
+    """The Dask scheduler cannot be reached or used (names the address)."""
+
+
+def _run_dask(
+    todo: list[RunSpec], store: ResultStore, address: str, take: Callable[[dict[str, Any]], None]
+) -> None:
+    """Every run as a task on a Dask cluster; rows taken (and stored here) as tasks finish.
+
+    A worker that dies takes its tasks in flight with it; the scheduler gives them to another worker (up to
+    its ``allowed-failures``, 3 by default), so every run is still done once its result arrives here, and a
+    run whose task failed for good is recorded as failed (redone on resume) like a local one.
+    """
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise DaskError(
+            "--dask needs the 'distributed' package (pip install 'perimeter-mav[dask]')"
+        ) from None
+    try:
+        client = Client(address, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise DaskError(f"--dask {address}: cannot reach the scheduler ({exc})") from None
+    futures: dict[Any, RunSpec] = {}
+    try:
+        for spec in todo:
+            fut = client.submit(execute, spec, str(store.dir), key=f"run-{spec.key}", pure=False)
+            futures[fut] = spec
+        for fut in as_completed(list(futures)):
+            take(_row_of(fut, futures[fut]))
+    except KeyboardInterrupt:
+        tqdm.write("interrupted: cancelling the runs on the cluster ...")
+        client.cancel(list(futures))
+        raise
+    finally:
+        client.close()
 
 
 def _row_of(fut: Future[dict[str, Any]], spec: RunSpec) -> dict[str, Any]:
@@ -194,6 +243,8 @@ def experiment_main(
     rrd: bool,
     fdm: str = "native",
     wind: str = "",
+    dask: str | None = None,
+    reuse: bool = True,
 ) -> int:
     """Run experiment ``which`` ("scale" or "compare") on ``model`` ("point" or "sim"); 0 if complete.
 
@@ -233,10 +284,16 @@ def experiment_main(
     n_trials = trials if trials is not None else DEFAULT_TRIALS[(which, model)]
     specs = _specs(which, model, n_trials, radii)
     if model == "sim":
-        specs = [dataclasses.replace(sp, fdm=fdm, wind=wind, rrd=rrd) for sp in specs]
+        specs = [dataclasses.replace(sp, fdm=fdm, wind=wind, rrd=rrd, reuse=reuse) for sp in specs]
     store = ResultStore(out_dir, which, model)
     t0 = time.monotonic()
-    ok, failed, interrupted = run_specs(specs, store, workers=workers, desc=f"{which} ({model})")
+    try:
+        ok, failed, interrupted = run_specs(
+            specs, store, workers=workers, desc=f"{which} ({model})", dask=dask
+        )
+    except DaskError as exc:
+        print(f"perimeter-mav experiment: {exc}", file=sys.stderr)
+        return 2
     files = write_outputs(which, model, store, time.monotonic() - t0, note)
     print(f"{which} ({model}): {ok} runs done now, {failed} failed, {len(store.done_keys() & {s.key for s in specs})}"
           f"/{len(specs)} complete; outputs in {out_dir}: {', '.join(files)}")  # fmt: skip
@@ -270,6 +327,8 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         rrd=args.rrd,
         fdm=args.fdm,
         wind=args.wind or "",
+        dask=args.dask,
+        reuse=not args.fresh_vehicles,
     )
 
 
@@ -321,6 +380,17 @@ def build_experiment_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--wind", metavar="SPEC", help="sim: wind for both vehicles, e.g. 'steady=3,0,0;turb=light;seed=7'"
+    )
+    p.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="run every run as a task on this dask.distributed scheduler (e.g. tcp://10.0.0.5:8786); "
+        "results are stored here",
+    )
+    p.add_argument(
+        "--fresh-vehicles",
+        action="store_true",
+        help="sim: start two vehicle processes per run instead of reusing a worker's (same results)",
     )
     p.set_defaults(func=_cmd_experiment)
     return p

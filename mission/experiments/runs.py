@@ -8,20 +8,23 @@ control); ``sim`` the full stack on two lockstep ``perimeter-sim`` processes.
 
 from __future__ import annotations
 
+import atexit
 import math
 import signal
+import threading
 import time
 import traceback
 from dataclasses import dataclass, replace
 from importlib.resources import files
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from perimeter_mav.game.breaching import solve
 from perimeter_mav.game.pointgame import l_s_over_R
 from perimeter_mav.runner.game_runner import first_order_game
+from perimeter_mav.runner.processes import SimPool
 from perimeter_mav.scenario import Scenario, load_scenario, validate
 from perimeter_mav.telemetry import TeeRecorder, record_result
 
@@ -32,6 +35,21 @@ READINGS: dict[str, tuple[str, str]] = {
 }
 
 _BUSY = False  # worker: a run is in progress (Ctrl-C interrupts it; idle workers ignore Ctrl-C)
+_POOLS = threading.local()  # each worker thread's vehicles, kept between its runs
+
+
+def worker_pool() -> SimPool:
+    """The pool of perimeter-sim pairs of the calling worker (made on first use, stopped at its exit).
+
+    A worker is a process of the local pool, the main process (``--workers 1``) or a thread of a Dask
+    worker; each thread has its own pool (its vehicles serve one run at a time).
+    """
+    pool = getattr(_POOLS, "pool", None)
+    if pool is None:
+        pool = SimPool()
+        _POOLS.pool = pool
+        atexit.register(pool.close)
+    return cast(SimPool, pool)
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,6 +72,7 @@ class RunSpec:
     fdm: str = "native"  # sim: the defender's flight-dynamics backend ("native" | "jsbsim")
     wind: str = ""  # sim: perimeter-sim --wind spec ("" = calm)
     rrd: bool = False  # sim: save a Rerun recording of the run under OUT/rrd/
+    reuse: bool = True  # sim: play on the worker's pool of vehicles (reset per run) instead of fresh ones
 
     @property
     def key(self) -> str:
@@ -206,7 +225,14 @@ def execute(spec: RunSpec, out_dir: str) -> dict[str, Any]:
                 )
             fan = TeeRecorder(*recorders) if recorders else None
             try:
-                result = run_sim_varied(sv, v, recorder=fan, fdm=spec.fdm, wind=spec.wind)
+                result = run_sim_varied(
+                    sv,
+                    v,
+                    recorder=fan,
+                    fdm=spec.fdm,
+                    wind=spec.wind,
+                    pool=worker_pool() if spec.reuse else None,
+                )
                 if fan is not None:
                     record_result(fan, result)
             finally:

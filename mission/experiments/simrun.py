@@ -14,20 +14,15 @@ What varies per trial (``Variation``; all of it is off for trial-free runs and f
 - speed tolerance: each player's commanded speed is the nominal one times ``1 + N(0, speed_sigma)``,
   clipped to +-3 sigma, while the strategies keep assuming ``nu`` of the scenario;
 - motor tolerances of the defender: rotor thrust coefficient times ``1 + N(0, thrust_sigma)`` and motor
-  time constant times ``1 + N(0, motor_tau_sigma)`` (each clipped to +-3 sigma), through a perturbed copy
-  of the ``quad_paper`` airframe passed with ``--airframe``.
+  time constant times ``1 + N(0, motor_tau_sigma)`` (each clipped to +-3 sigma, rounded to float32), as
+  perimeter-sim's ``--thrust-scale`` / ``--motor-tau-scale`` (or the same numbers in a lockstep reset).
 """
 
 from __future__ import annotations
 
 import math
-import re
-import tempfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
-from functools import partial
-from importlib.resources import files
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,6 +30,7 @@ import numpy as np
 from perimeter_mav.link.vehicle_link import LocalState
 from perimeter_mav.records import GameResult, TickRecord
 from perimeter_mav.runner.demo import run_sim_game
+from perimeter_mav.runner.processes import SimPool
 from perimeter_mav.scenario import Scenario, validate
 
 # Start-procedure speed limits of the defender (ArduPilot names, cm/s). They only bind while the defender
@@ -93,7 +89,9 @@ def draw_variation(seed: int, model: VariationModel | None) -> Variation:
     rng = np.random.default_rng(seed)
 
     def factor(sigma: float) -> float:
-        return float(1.0 + sigma * np.clip(rng.standard_normal(), -3.0, 3.0))
+        # float32-representable: it reaches a reused vehicle as a float32 MAVLink parameter, and must be
+        # the same number a fresh process gets on its command line (bit-for-bit reuse)
+        return float(np.float32(1.0 + sigma * np.clip(rng.standard_normal(), -3.0, 3.0)))
 
     return Variation(
         seed=seed,
@@ -128,30 +126,6 @@ def apply_variation(s: Scenario, v: Variation) -> Scenario:
             intruder_speed_mps=s.intruder_speed_mps * v.intruder_speed_factor,
         )
     )
-
-
-def _with_value(m: re.Match[str], *, value: float) -> str:
-    return f"{m.group(1)}{value!r}"
-
-
-def perturbed_airframe(v: Variation, directory: Path) -> Path | None:
-    """A copy of the ``quad_paper`` airframe with the motor tolerances applied (``None``: nominal)."""
-    if v.thrust_factor == 1.0 and v.motor_tau_factor == 1.0:
-        return None
-    text = (files("sim") / "airframes" / "quad_paper.toml").read_text(encoding="utf-8")
-    for key, fac in (
-        ("thrust_coeff_n_per_radps2", v.thrust_factor),
-        ("motor_time_constant_s", v.motor_tau_factor),
-    ):
-        pattern = re.compile(rf"^({key}\s*=\s*)([0-9.eE+-]+)", re.MULTILINE)
-        match = pattern.search(text)
-        if match is None:
-            raise RuntimeError(f"airframe quad_paper.toml has no key {key}: cannot apply the tolerance")
-        value = float(match.group(2)) * fac
-        text = pattern.sub(partial(_with_value, value=value), text, count=1)
-    path = directory / f"quad_paper_seed{v.seed}.toml"
-    path.write_text(text, encoding="utf-8")
-    return path
 
 
 def noisy_sensor(noise_sigma_m: float, seed: int) -> Callable[[LocalState], LocalState] | None:
@@ -208,32 +182,39 @@ def run_sim_varied(
     fast_start: bool = True,
     fdm: str = "native",
     wind: str = "",
+    pool: SimPool | None = None,
 ) -> GameResult:
-    """Play ``s`` (already varied by :func:`apply_variation`) on two lockstep sims; returns the result."""
-    with tempfile.TemporaryDirectory(prefix="perimeter-exp-") as tmp:
-        airframe = perturbed_airframe(v, Path(tmp))
-        d_extra: list[str] = [f"--seed={v.seed}"]
-        if airframe is not None:
-            d_extra.append(f"--airframe={airframe}")
-        if fast_start:
-            for p in FAST_START_PARAMS:
-                d_extra.append(f"--param={p}")
-        if fdm != "native":
-            d_extra.append(f"--fdm={fdm}")  # the rover has one model only
-        wind_args = [f"--wind={wind}"] if wind else []
-        d_extra.extend(wind_args)
-        result = run_sim_game(
-            s,
-            lockstep=True,
-            autopilot="ardupilot",
-            recorder=recorder,
-            log=log,
-            defender_args=tuple(d_extra),
-            intruder_args=(f"--seed={v.seed}", *wind_args),
-            sensors=(
-                noisy_sensor(v.noise_sigma_m, 2 * v.seed + 1),
-                noisy_sensor(v.noise_sigma_m, 2 * v.seed + 2),
-            ),
-        )
+    """Play ``s`` (already varied by :func:`apply_variation`) on two lockstep sims; returns the result.
+
+    ``pool``: a :class:`~perimeter_mav.runner.processes.SimPool` whose vehicles are reused (reset for this run)
+    instead of starting two processes for it; the result is the same bit for bit.
+    """
+    d_extra: list[str] = []
+    if fast_start:
+        d_extra.extend(f"--param={p}" for p in FAST_START_PARAMS)
+    if fdm != "native":
+        d_extra.append(f"--fdm={fdm}")  # the rover has one model only
+    wind_args = [f"--wind={wind}"] if wind else []
+    d_extra.extend(wind_args)
+    result = run_sim_game(
+        s,
+        lockstep=True,
+        autopilot="ardupilot",
+        recorder=recorder,
+        log=log,
+        defender_args=tuple(d_extra),
+        intruder_args=tuple(wind_args),
+        sensors=(
+            noisy_sensor(v.noise_sigma_m, 2 * v.seed + 1),
+            noisy_sensor(v.noise_sigma_m, 2 * v.seed + 2),
+        ),
+        seed=v.seed,
+        thrust_scale=v.thrust_factor,
+        motor_tau_scale=v.motor_tau_factor,
+        pool=pool,
+    )
+    d_extra = [f"--seed={v.seed}", *d_extra]
+    if v.thrust_factor != 1.0 or v.motor_tau_factor != 1.0:
+        d_extra += [f"--thrust-scale={v.thrust_factor!r}", f"--motor-tau-scale={v.motor_tau_factor!r}"]
     result.sim_args = {"defender": d_extra, "intruder": [f"--seed={v.seed}", *wind_args]}
     return result
