@@ -25,7 +25,7 @@ from typing import Any
 from tqdm import tqdm
 
 from mission.experiments import compare, scale
-from mission.experiments.runs import RunSpec, execute, worker_init, worker_pool
+from mission.experiments.runs import FILES_KEY, RunSpec, execute, execute_detached, worker_init, worker_pool
 from mission.experiments.store import ResultStore, write_csv
 
 DEFAULT_TRIALS = {("scale", "point"): 1, ("scale", "sim"): 3, ("compare", "point"): 1, ("compare", "sim"): 1}
@@ -156,10 +156,15 @@ def _run_dask(
     futures: dict[Any, RunSpec] = {}
     try:
         for spec in todo:
-            fut = client.submit(execute, spec, str(store.dir), key=f"run-{spec.key}", pure=False)
+            fut = client.submit(execute_detached, spec, key=f"run-{spec.key}", pure=False)
             futures[fut] = spec
         for fut in as_completed(list(futures)):
-            take(_row_of(fut, futures[fut]))
+            row = _row_of(fut, futures[fut])
+            for rel, data in row.pop(FILES_KEY, {}).items():  # the run's files, made on the worker
+                path = store.dir / rel
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(data)
+            take(row)
     except KeyboardInterrupt:
         tqdm.write("interrupted: cancelling the runs on the cluster ...")
         client.cancel(list(futures))

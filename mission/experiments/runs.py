@@ -283,6 +283,26 @@ def execute(spec: RunSpec, out_dir: str) -> dict[str, Any]:
     return row
 
 
+FILES_KEY = "_files"  # a detached run's row: the files it made, {path under OUT: bytes}
+
+
+def execute_detached(spec: RunSpec) -> dict[str, Any]:
+    """Run one spec on a machine that does not share the store's file system (a Dask worker).
+
+    The run writes its files (trajectory, recording) into a scratch directory; they come back in the row
+    under ``FILES_KEY`` as ``{path relative to OUT: bytes}`` for the caller to write into the store.
+    """
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="perimeter-run-") as tmp:
+        row = execute(spec, tmp)
+        root = Path(tmp)
+        row[FILES_KEY] = {
+            str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()
+        }
+    return row
+
+
 def _on_sigint(signum: int, frame: object) -> None:
     if _BUSY:
         raise KeyboardInterrupt
