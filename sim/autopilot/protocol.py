@@ -258,6 +258,8 @@ class VehicleProtocol:
         self.default_rates_hz = dict(DEFAULT_RATES_HZ)
         if autopilot.flavour.name == "ardupilot":
             self.default_rates_hz[mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = 2.0  # ArduPilot's own EKF summary
+            # ArduPilot cannot send ODOMETRY (it only reads it, for external navigation): no stream of it
+            del self.default_rates_hz[mav.MAVLINK_MSG_ID_ODOMETRY]
         self.streams = StreamSchedule(autopilot.tick_s, rates_hz=self.default_rates_hz)
         self.mav_type = mav.MAV_TYPE_QUADROTOR if autopilot.kind == "quad" else mav.MAV_TYPE_GROUND_ROVER
         self.counters: dict[str, int] = {"ignored_target": 0, "commands": 0, "setpoints": 0}
@@ -458,7 +460,12 @@ class VehicleProtocol:
                 return self._ack(msg, cmd, MAV_RESULT_ACCEPTED), None
             return [*self._ack(msg, cmd, MAV_RESULT_ACCEPTED), Reply(self.home_position())], None
         if cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
-            ok = math.isfinite(p[1]) and self._rx_streams.set_interval_us(param_int(p[0], -1), p[1], ap.t_s)
+            mid = param_int(p[0], -1)
+            ok = math.isfinite(p[1]) and self._rx_streams.set_interval_us(mid, p[1], ap.t_s)
+            if not ok and ap.flavour.name == "ardupilot":
+                # GCS_MAVLINK::set_message_interval: a message it has no ap_message for (SITL says so)
+                ap.say(f"No ap_message for mavlink id ({mid})", mav.MAV_SEVERITY_INFO)
+                return self._ack(msg, cmd, MAV_RESULT_DENIED), None
             return self._ack(msg, cmd, MAV_RESULT_ACCEPTED if ok else MAV_RESULT_UNSUPPORTED), None
         if cmd == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
             mid = param_int(p[0], -1)

@@ -164,6 +164,9 @@ def test_px4_takeoff_command_uses_mis_takeoff_alt(px4):
     assert last(msgs, "EXTENDED_SYS_STATE").landed_state == mav.MAV_LANDED_STATE_TAKEOFF
     msgs = link.advance(5.0)
     assert abs(last(msgs, "LOCAL_POSITION_NED").z + 4.0) < 0.2
+    odo, lp = last(msgs, "ODOMETRY"), last(msgs, "LOCAL_POSITION_NED")
+    assert odo.frame_id == mav.MAV_FRAME_LOCAL_NED and odo.child_frame_id == mav.MAV_FRAME_BODY_FRD
+    assert abs(odo.z - lp.z) < 0.1 and abs(odo.z + 4.0) < 0.2
     assert last(msgs, "HEARTBEAT").custom_mode == PX4_HOLD  # TAKEOFF -> HOLD when done
     assert link.command(mav.MAV_CMD_NAV_LAND)[0].result == 0
     msgs = link.advance(12.0)
@@ -402,9 +405,10 @@ def test_set_mode_message_command_int_and_streams_content(ardupilot):
     assert abs(q.q1**2 + q.q2**2 + q.q3**2 + q.q4**2 - 1.0) < 1e-5
     att = last(msgs, "ATTITUDE")
     assert abs(math.degrees(att.yaw) % 360 - 353.0) < 1.0  # home heading
-    odo, lp = last(msgs, "ODOMETRY"), last(msgs, "LOCAL_POSITION_NED")
-    assert odo.frame_id == mav.MAV_FRAME_LOCAL_NED and odo.child_frame_id == mav.MAV_FRAME_BODY_FRD
-    assert abs(odo.z - lp.z) < 0.1 and abs(odo.z + 3.0) < 0.2
+    assert "ODOMETRY" not in {m.get_type() for m in msgs}  # ArduPilot sends no ODOMETRY ...
+    ack = link.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ODOMETRY, 100000)
+    assert ack[0].result == mav.MAV_RESULT_DENIED  # ... and says so, as its SITL does
+    assert "No ap_message for mavlink id (331)" in texts(ack[1] + link.advance(0.1))
     esys = last(msgs, "EXTENDED_SYS_STATE")
     assert esys.landed_state == mav.MAV_LANDED_STATE_IN_AIR
     hb = last(msgs, "HEARTBEAT")
