@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -34,6 +36,8 @@ from sim.autopilot.flavour import (
 from sim.autopilot.params import ParamError, ParamTable
 from sim.rotation import yaw_of_quat_wxyz
 from sim.vehicle import MotionRef, VehicleModel, VehicleState
+
+_T = TypeVar("_T")
 
 ARM_FORCE_MAGIC = 21196
 
@@ -117,6 +121,7 @@ class Autopilot:
         self._ref: MotionRef = _GROUND_IDLE
         self.last_ref: MotionRef = _GROUND_IDLE
         self._state: VehicleState | None = None
+        self._param_cache: dict[str, tuple[int, Any]] = {}
         self.push_model_params()
         self.model.command(self._ref)
 
@@ -132,6 +137,16 @@ class Autopilot:
         if self._state is None:
             self._state = self.model.state
         return self._state
+
+    def _derived(self, of_params: Callable[[ParamTable], _T]) -> _T:
+        """``of_params(self.params)``, computed again only when a parameter has changed (read every tick)."""
+        key = of_params.__name__
+        hit = self._param_cache.get(key)
+        if hit is not None and hit[0] == self.params.version:
+            return hit[1]  # type: ignore[no-any-return]
+        value = of_params(self.params)
+        self._param_cache[key] = (self.params.version, value)
+        return value
 
     @property
     def ready(self) -> bool:
@@ -467,13 +482,13 @@ class Autopilot:
 
     def gcs_heartbeat(self, sysid: int) -> None:
         """A HEARTBEAT from a GCS with ``sysid`` arrived (GCS failsafe bookkeeping)."""
-        gcs_id, _, _ = self.flavour.gcs_failsafe(self.params)
+        gcs_id, _, _ = self._derived(self.flavour.gcs_failsafe)
         if sysid == gcs_id:
             self._gcs_last_s = self.t_s
 
     # -- geometry helpers -------------------------------------------------------------------------------
     def _outside_fence(self, pos_ned_m: np.ndarray) -> bool:
-        fence = self.flavour.fence(self.params)
+        fence = self._derived(self.flavour.fence)
         if not fence.enabled:
             return False
         if fence.radius_m > 0 and math.hypot(float(pos_ned_m[0]), float(pos_ned_m[1])) > fence.radius_m:
@@ -587,7 +602,7 @@ class Autopilot:
                 self._ground_contact_s = 0.0
             return
         self._ground_contact_s = 0.0
-        pre_s, land_s = self.flavour.disarm_delays_s(self.params)
+        pre_s, land_s = self._derived(self.flavour.disarm_delays_s)
         after_landing = self._flown_since_arm and (
             self.flavour.name == "px4" or self.mode.behaviour in (Behaviour.LAND, Behaviour.RTL)
         )
@@ -600,18 +615,18 @@ class Autopilot:
         fl = self.flavour
         if self.mode.behaviour is Behaviour.GUIDED and self._target is not None:
             age = t - self._target.t_s
-            timeout_s, action = fl.setpoint_loss(self.params)
+            timeout_s, action = self._derived(self.flavour.setpoint_loss)
             if age > timeout_s and action is not FailsafeAction.NONE:
                 self._failsafe_to(action, "Failsafe: offboard signal lost")
             elif (
                 not self._target.has_pos
                 and not self._target_timed_out
-                and age > fl.guided_timeout_s(self.params)
+                and age > self._derived(self.flavour.guided_timeout_s)
             ):
                 self._target_timed_out = True
                 self._capture_hold()
                 self._update_ref_for_mode()
-        _gcs_id, gcs_timeout_s, gcs_action = fl.gcs_failsafe(self.params)
+        _gcs_id, gcs_timeout_s, gcs_action = self._derived(self.flavour.gcs_failsafe)
         gcs_lost = (
             gcs_action is not FailsafeAction.NONE
             and self._gcs_last_s is not None
@@ -629,7 +644,7 @@ class Autopilot:
             if self.failsafe == "GCS Failsafe":
                 self.failsafe = None
             self.say("GCS Failsafe Cleared")
-        fence = fl.fence(self.params)
+        fence = self._derived(self.flavour.fence)
         if fence.enabled and not (self.kind == "quad" and self.landed):
             outside = self._outside_fence(st.pos_ned_m)
             if outside and not self._fence_breached:

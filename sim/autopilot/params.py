@@ -44,6 +44,7 @@ class ParamTable:
         self._specs = {s.name: s for s in specs}
         self._order = [s.name for s in specs]
         self._values = {s.name: float(s.default) for s in specs}
+        self.version = 0  # bumped by every set: what is derived from the values may be cached by it
 
     def __contains__(self, name: object) -> bool:
         return name in self._specs
@@ -86,6 +87,7 @@ class ParamTable:
                 f"parameter {name}: value {v:g} outside [{spec.min_value:g}, {spec.max_value:g}]"
             )
         self._values[name] = v
+        self.version += 1
         return v
 
     def generic_values(self) -> dict[str, float]:
