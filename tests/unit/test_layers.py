@@ -39,12 +39,17 @@ def test_library_imports_neither_the_simulator_nor_the_missions(path):
     assert not bad, f"{path.relative_to(REPO)} imports {bad}"
 
 
-ALLOWED_FROM_LIBRARY = {"perimeter_mav", "perimeter_mav.geo", "perimeter_mav.mavwire"}
+ALLOWED_FROM_LIBRARY = {
+    "perimeter_mav",
+    "perimeter_mav.geo",
+    "perimeter_mav.mavwire",
+    "perimeter_mav.mavcodec",
+}
 
 
 @pytest.mark.parametrize("path", modules("sim"), ids=lambda p: str(p.relative_to(REPO)))
 def test_simulator_is_a_standalone_vehicle(path):
-    """sim imports only the two small modules both sides of the wire share (no runner, no strategy)."""
+    """sim imports only the three small modules both sides of the wire share (no runner, no strategy)."""
     found = imports_of(path)
     bad = sorted(m for m in found if _top(m) == "perimeter_mav" and m not in ALLOWED_FROM_LIBRARY)
     bad += sorted(m for m in found if _top(m) in ("mission", "tools", "tests"))

@@ -1,0 +1,171 @@
+"""A faster MAVLink 2 codec with pymavlink's interface: the lockstep loop's hot path.
+
+pymavlink's generated parser is pure Python and general (byte-at-a-time framing, per-call field
+reordering): 50-100 us per message here, which made decoding the biggest cost of a lockstep tick. This
+module keeps pymavlink's message classes, field values and error reporting, and speeds up the two hot
+operations:
+
+- :class:`FastMAVLink` (a ``MAVLink`` subclass): ``parse_buffer`` frames a datagram by its length bytes
+  and decodes known, unsigned MAVLink 2 frames with a per-message plan made once (struct, field order,
+  arrays, strings); anything else (MAVLink 1, signed frames, unknown ids, a frame cut short, garbage) is
+  handed to pymavlink's own parser from that byte on, so the result is the same message for message.
+- :func:`pack`: one message to one frame (MAVLink 2, unsigned) with a per-message plan; with signing it is
+  pymavlink's ``pack``.
+
+The equivalence with pymavlink (same messages, same bytes) is checked by tests/unit/test_mavcodec.py.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from typing import Any
+
+from perimeter_mav.mavwire import mavlink2 as M
+
+__all__ = ["FastMAVLink", "pack"]
+
+_mcrf4xx = M.mcrf4xx  # fastcrc's C implementation of the X.25 CRC (None if fastcrc is missing)
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+_STX_V2 = M.PROTOCOL_MARKER_V2
+
+
+@dataclass(frozen=True, slots=True)
+class _Plan:
+    cls: Any
+    crc_extra: int
+    size: int
+    unpack: Any  # struct.Struct.unpack of the wire layout
+    order: tuple[int, ...] | None  # wire slot of each field in declaration order (None: there are arrays)
+    arrays: tuple[tuple[int, int], ...] | None  # per field (declaration order): (first wire slot, length)
+    strings: tuple[int, ...]  # fields (declaration order) that are chars (NULs stripped as pymavlink does)
+
+
+_PLANS: dict[int, _Plan | None] = {}
+
+
+def _plan(msgid: int) -> _Plan | None:
+    """How to decode message ``msgid`` (None: unknown here, pymavlink decides); made once per id."""
+    if msgid in _PLANS:
+        return _PLANS[msgid]
+    cls = M.mavlink_map.get(msgid)
+    plan: _Plan | None = None
+    if cls is not None and _mcrf4xx is not None:
+        order_map, len_map = cls.orders, cls.lengths  # len_map: per wire field; a char[N] is one slot
+        strings = tuple(i for i, t in enumerate(cls.fieldtypes) if t == "char")
+        if sum(len_map) == len(len_map):
+            plan = _Plan(
+                cls, cls.crc_extra, cls.unpacker.size, cls.unpacker.unpack, tuple(order_map), None, strings
+            )
+        else:
+            arrays = tuple((sum(len_map[:o]), len_map[o]) for o in order_map)
+            plan = _Plan(cls, cls.crc_extra, cls.unpacker.size, cls.unpacker.unpack, None, arrays, strings)
+    _PLANS[msgid] = plan
+    return plan
+
+
+class FastMAVLink(M.MAVLink):  # type: ignore[misc]
+    """pymavlink's ``MAVLink`` with a fast path for whole unsigned MAVLink 2 frames (module docstring)."""
+
+    def parse_buffer(self, s: Any) -> list[Any] | None:
+        """As pymavlink's: the messages in ``s`` (with ``BAD_DATA`` entries), None if there are none."""
+        if self.buf_len() > 0 or self.signing.secret_key is not None or self.callback is not None:
+            return super().parse_buffer(s)  # type: ignore[no-any-return]
+        data = bytes(s)
+        n = len(data)
+        out: list[Any] = []
+        i = 0
+        while i < n:
+            if data[i] != _STX_V2 or n - i < 12 or data[i + 2] != 0:
+                break  # MAVLink 1, signed or odd flags, garbage, a frame cut short: pymavlink from here
+            end = i + data[i + 1] + 12
+            if end > n:
+                break
+            msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+            plan = _plan(msgid)
+            if plan is None:
+                break
+            frame = data[i:end]
+            crc = data[end - 2] | (data[end - 1] << 8)
+            if _mcrf4xx(frame[1:-2] + bytes((plan.crc_extra,)), 0xFFFF) != crc:
+                break  # pymavlink reports it (BAD_DATA with its own reason)
+            m = self._decode_fast(plan, frame, msgid, crc)
+            if m is None:
+                break
+            out.append(m)
+            self.total_bytes_received += end - i
+            self.total_packets_received += 1
+            i = end
+        if i < n:
+            rest = super().parse_buffer(data[i:])
+            if rest:
+                out.extend(rest)
+        return out or None
+
+    @staticmethod
+    def _decode_fast(plan: _Plan, frame: bytes, msgid: int, crc: int) -> Any:
+        mlen = frame[1]
+        payload = frame[10 : 10 + mlen]
+        if mlen < plan.size:
+            payload = payload + bytes(plan.size - mlen)
+        elif mlen > plan.size:
+            payload = payload[: plan.size]
+        try:
+            t = plan.unpack(payload)
+        except struct.error:
+            return None
+        if plan.order is not None:
+            fields: list[Any] = [t[o] for o in plan.order]
+        else:
+            assert plan.arrays is not None
+            fields = [t[tip] if L == 1 else list(t[tip : tip + L]) for tip, L in plan.arrays]
+        for k in plan.strings:
+            v = fields[k]
+            if isinstance(v, bytes):
+                fields[k] = v.rstrip(b"\x00")
+        try:
+            m = plan.cls(*fields)
+        except Exception:
+            return None
+        m._signed = False
+        m._msgbuf = bytearray(frame)
+        m._payload = bytearray(frame[6:-2])  # as pymavlink sets it (from the header's 7th byte on)
+        m._crc = crc
+        m._header = M.MAVLink_header(msgid, 0, frame[3], mlen, frame[4], frame[5], frame[6])
+        return m
+
+
+def _payload_only(mav: Any, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
+    return payload
+
+
+def pack(msg: Any, mav: Any) -> bytes:
+    """``msg.pack(mav)``: the same frame, and the same ``_header`` / ``_payload`` / ``_msgbuf`` / ``_crc``.
+
+    The caller advances ``mav.seq``. Fast for unsigned MAVLink 2; signed frames are pymavlink's.
+
+    The generated ``pack`` of each message class lays out its payload (fast: one ``struct`` call) and hands
+    it to the generic ``_pack``, which is slow (byte loops, a header ``struct.pack`` with a format string
+    each time). Here an instance attribute shadows ``_pack`` for the one call, so the payload comes back,
+    and the frame is made from it with precompiled structs and the C CRC.
+    """
+    if mav.signing.sign_outgoing or _mcrf4xx is None:
+        return bytes(msg.pack(mav))
+    msg._pack = _payload_only
+    try:
+        payload = msg.pack(mav)
+    finally:
+        del msg._pack
+    body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncates trailing zeros (keeps one byte)
+    msgid = msg._header.msgId
+    header = _HEADER_V2.pack(
+        _STX_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msgid & 0xFFFF, msgid >> 16
+    )
+    crc = _mcrf4xx(header[1:] + body + bytes((msg.crc_extra,)), 0xFFFF)
+    frame: bytes = header + body + _CRC.pack(crc)
+    msg._payload = body
+    msg._header = M.MAVLink_header(msgid, 0, 0, len(body), mav.seq, mav.srcSystem, mav.srcComponent)
+    msg._msgbuf = bytearray(frame)
+    msg._crc = crc
+    return frame

@@ -1,0 +1,157 @@
+"""perimeter_mav.mavcodec against pymavlink itself: the same frames out, the same messages in.
+
+Every message class of the dialect, with random field values, is packed by both (same bytes, same header
+fields on the message) and parsed back by both (same message, field for field, and the same header); and
+datagrams of several frames with garbage, cut frames and bad CRCs in between give the same list of
+messages and BAD_DATA entries from both parsers.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from perimeter_mav.mavcodec import FastMAVLink, pack
+from perimeter_mav.mavwire import mavlink2 as M
+
+CLASSES = sorted(M.mavlink_map.values(), key=lambda c: c.id)
+
+_INT_RANGES = {
+    "int8_t": (-(2**7), 2**7 - 1),
+    "uint8_t": (0, 2**8 - 1),
+    "int16_t": (-(2**15), 2**15 - 1),
+    "uint16_t": (0, 2**16 - 1),
+    "int32_t": (-(2**31), 2**31 - 1),
+    "uint32_t": (0, 2**32 - 1),
+    "int64_t": (-(2**63), 2**63 - 1),
+    "uint64_t": (0, 2**64 - 1),
+}
+
+
+def _scalar(ftype: str) -> st.SearchStrategy[object]:
+    if ftype in _INT_RANGES:
+        lo, hi = _INT_RANGES[ftype]
+        return st.one_of(st.just(0), st.integers(lo, hi))
+    if ftype == "float":
+        return st.one_of(st.just(0.0), st.floats(width=32, allow_nan=True, allow_infinity=True))
+    if ftype == "double":
+        return st.one_of(st.just(0.0), st.floats(allow_nan=True, allow_infinity=True))
+    raise AssertionError(ftype)
+
+
+def _fields(cls: type) -> st.SearchStrategy[list[object]]:
+    parts = []
+    for name, ftype in zip(cls.fieldnames, cls.fieldtypes, strict=True):
+        n = cls.array_lengths[cls.ordered_fieldnames.index(name)]
+        if ftype == "char":
+            size = max(n, 1)
+            parts.append(st.binary(max_size=size).map(lambda b: b.replace(b"\x00", b"a")))
+        elif n:
+            parts.append(st.lists(_scalar(ftype), min_size=n, max_size=n))
+        else:
+            parts.append(_scalar(ftype))
+    return st.tuples(*parts).map(list)
+
+
+@st.composite
+def messages(draw: st.DrawFn) -> object:
+    cls = draw(st.sampled_from(CLASSES))
+    return cls(*draw(_fields(cls)))
+
+
+def _same(a: object, b: object) -> None:
+    assert type(a) is type(b)
+    assert str(a) == str(b)  # every field (NaN prints alike)
+    ha, hb = a.get_header(), b.get_header()
+    assert vars(ha) == vars(hb)
+    assert a.get_msgbuf() == b.get_msgbuf() and a.get_crc() == b.get_crc()
+    if a.get_type() != "BAD_DATA":
+        assert a.get_payload() == b.get_payload()
+
+
+def _codec(seq: int = 0) -> M.MAVLink:
+    mav = M.MAVLink(None, srcSystem=7, srcComponent=1)
+    mav.seq = seq
+    return mav
+
+
+@settings(max_examples=250, deadline=None)
+@given(msg=messages(), seq=st.integers(0, 255))
+def test_pack_gives_pymavlinks_frame(msg: object, seq: int) -> None:
+    try:
+        theirs = bytes(msg.pack(_codec(seq)))
+    except (struct.error, OverflowError):
+        with pytest.raises((struct.error, OverflowError)):
+            pack(msg, _codec(seq))
+        return
+    header_theirs = vars(msg.get_header()).copy()
+    ours = pack(msg, _codec(seq))
+    assert ours == theirs
+    assert vars(msg.get_header()) == header_theirs and bytes(msg.get_msgbuf()) == theirs
+
+
+@settings(max_examples=250, deadline=None)
+@given(msg=messages(), seq=st.integers(0, 255))
+def test_parse_gives_pymavlinks_message(msg: object, seq: int) -> None:
+    try:
+        frame = bytes(msg.pack(_codec(seq)))
+    except (struct.error, OverflowError):
+        return
+    ours, theirs = FastMAVLink(None), M.MAVLink(None)
+    a, b = ours.parse_buffer(frame), theirs.parse_buffer(frame)
+    assert a is not None and b is not None and len(a) == len(b) == 1
+    _same(a[0], b[0])
+    assert ours.total_packets_received == theirs.total_packets_received
+    assert ours.total_bytes_received == theirs.total_bytes_received
+
+
+@st.composite
+def datagrams(draw: st.DrawFn) -> bytes:
+    """Frames of random messages, some damaged, with garbage between: one datagram."""
+    out = b""
+    for _ in range(draw(st.integers(0, 6))):
+        msg = draw(messages())
+        try:
+            frame = bytearray(msg.pack(_codec(draw(st.integers(0, 255)))))
+        except (struct.error, OverflowError):
+            continue
+        damage = draw(st.sampled_from(["none", "none", "crc", "cut", "flags", "garbage"]))
+        if damage == "crc":
+            frame[-1] ^= 0x5A
+        elif damage == "cut":
+            frame = frame[: draw(st.integers(1, len(frame) - 1))]
+        elif damage == "flags":
+            frame[2] = draw(st.integers(1, 255))
+        elif damage == "garbage":
+            frame = bytearray(draw(st.binary(min_size=1, max_size=20))) + frame
+        out += bytes(frame)
+    return out
+
+
+@settings(max_examples=250, deadline=None)
+@given(data=datagrams())
+def test_datagrams_parse_as_pymavlink_parses_them(data: bytes) -> None:
+    ours, theirs = FastMAVLink(None), M.MAVLink(None)
+    ours.robust_parsing = theirs.robust_parsing = True
+    a, b = ours.parse_buffer(data) or [], theirs.parse_buffer(data) or []
+    assert [m.get_type() for m in a] == [m.get_type() for m in b]
+    for x, y in zip(a, b, strict=True):
+        _same(x, y)
+    assert ours.buf_len() == theirs.buf_len()  # what is left of a frame cut short
+    assert ours.total_receive_errors == theirs.total_receive_errors
+
+
+def test_a_signed_link_is_pymavlinks_own_path() -> None:
+    key = bytes(range(32))
+    tx = _codec()
+    tx.signing.secret_key, tx.signing.sign_outgoing, tx.signing.timestamp = key, True, 1
+    msg = M.MAVLink_heartbeat_message(2, 3, 81, 4, 4, 3)
+    frame = pack(msg, tx)
+    assert frame[2] & M.MAVLINK_IFLAG_SIGNED and len(frame) == 12 + frame[1] + 13
+    rx = FastMAVLink(None)
+    rx.signing.secret_key = key
+    (got,) = rx.parse_buffer(frame)
+    assert got.get_type() == "HEARTBEAT" and got.get_signed()
