@@ -26,6 +26,8 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from perimeter_mav.geo import GeoOrigin
+from perimeter_mav.mavcodec import FastMAVLink
+from perimeter_mav.mavcodec import pack as pack_frame
 from perimeter_mav.mavwire import SIGNING_EPOCH_UNIX_S
 from sim.autopilot.core import Autopilot
 from sim.autopilot.flavour import (
@@ -51,6 +53,9 @@ Address = tuple[str, int]
 MAX_PEERS = 32
 MAX_CATCHUP_TICKS = 50
 RCVBUF_BYTES = 1 << 20
+# Frames of one loop iteration share datagrams up to this size (below a 1500-byte Ethernet MTU less the
+# IP and UDP headers, so that a datagram to another machine is never fragmented)
+MAX_DATAGRAM_BYTES = 1400
 
 
 def _signing_state(key: bytes | None) -> mav.MAVLinkSigning:
@@ -64,7 +69,7 @@ def _signing_state(key: bytes | None) -> mav.MAVLinkSigning:
 
 
 def _new_parser(sysid: int, signing: mav.MAVLinkSigning) -> mav.MAVLink:
-    parser = mav.MAVLink(None, srcSystem=sysid, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
+    parser = FastMAVLink(None, srcSystem=sysid, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
     parser.robust_parsing = True
     parser.signing = signing
     return parser
@@ -89,7 +94,7 @@ class TelemetryEncoder:
     def pack(self, msg: mav.MAVLink_message) -> bytes:
         """One message -> one frame; advances the sequence number as ``MAVLink.send`` would."""
         self.mav.srcSystem = self.protocol.sysid
-        buf = bytes(msg.pack(self.mav))
+        buf = pack_frame(msg, self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         self.mav.total_packets_sent += 1
         self.last_frame = buf
@@ -130,6 +135,7 @@ class RxCounters:
     encode_errors: int = 0  # replies whose values did not fit the wire format (dropped)
     tick_errors: int = 0  # exceptions inside an autopilot/physics tick (the tick is skipped)
     tx_frames: int = 0
+    tx_datagrams: int = 0
     tx_errors: int = 0
 
     def dropped(self) -> int:
@@ -152,6 +158,7 @@ class _Peer:
     fixed: bool = False
     last_rx_s: float = 0.0
     last_setpoint_stamp: int = 0  # time_boot_ms of the newest position target from this link
+    outbox: list[bytes] = field(default_factory=list)  # frames not sent yet (see VehicleServer._flush)
     burst: list[bytes] | None = None  # frames of the lockstep interval being sent (None: not recording)
     last_burst: list[bytes] = field(default_factory=list)
     last_burst_target_ms: int = -1
@@ -222,7 +229,7 @@ class VehicleServer:
         )
 
     def _send_peer(self, addr: Address, peer: _Peer, msgs: Iterable[mav.MAVLink_message]) -> None:
-        """Pack ``msgs`` with the link's own sequence numbers and send them to it."""
+        """Pack ``msgs`` with the link's own sequence numbers and queue them for it (see ``_flush``)."""
         for m in msgs:
             try:
                 buf = peer.encoder.pack(m)
@@ -231,12 +238,37 @@ class VehicleServer:
                 continue
             if peer.burst is not None:
                 peer.burst.append(buf)
-            self._send_bytes(buf, addr)
+            peer.outbox.append(buf)
 
-    def _send_bytes(self, buf: bytes, addr: Address) -> None:
+    def _flush(self) -> None:
+        """Send every link's queued frames, packed whole into datagrams of at most MAX_DATAGRAM_BYTES.
+
+        As ArduPilot and PX4 do on UDP, the messages of one loop iteration (here: a tick in realtime, the
+        answer to one datagram in lockstep, a whole lockstep interval with its ACK last) share datagrams;
+        a frame is never split between two.
+        """
+        for addr, peer in self.peers.items():
+            if peer.outbox:
+                self._send_frames(peer.outbox, addr)
+                peer.outbox = []
+
+    def _send_frames(self, frames: list[bytes], addr: Address) -> None:
+        chunk: list[bytes] = []
+        size = 0
+        for buf in frames:
+            if chunk and size + len(buf) > MAX_DATAGRAM_BYTES:
+                self._send_bytes(b"".join(chunk), addr, len(chunk))
+                chunk, size = [], 0
+            chunk.append(buf)
+            size += len(buf)
+        if chunk:
+            self._send_bytes(b"".join(chunk), addr, len(chunk))
+
+    def _send_bytes(self, buf: bytes, addr: Address, frames: int = 1) -> None:
         try:
             self.sock.sendto(buf, addr)
-            self.counters.tx_frames += 1
+            self.counters.tx_frames += frames
+            self.counters.tx_datagrams += 1
         except OSError:
             self.counters.tx_errors += 1
 
@@ -299,6 +331,7 @@ class VehicleServer:
         self.protocol.rx_dropped = c.dropped()
         self.protocol.rx_bad_signature = c.bad_signature
         self._maybe_warn_signing()
+        self._flush()
 
     def _maybe_warn_signing(self) -> None:
         dropped = self.counters.bad_signature
@@ -356,6 +389,7 @@ class VehicleServer:
         Time 0, disarmed, landed, parameters and stream rates as the command line set them, every link but
         the ``--out``s forgotten: a game played after it gives, bit for bit, what a fresh process gives.
         """
+        self._flush()  # what the old vehicle said before the reset goes out first
         result = MAV_RESULT_ACCEPTED
         if self.rebuild is None:
             result = MAV_RESULT_FAILED
@@ -374,6 +408,7 @@ class VehicleServer:
                 self._last_sig_warn_s = -math.inf
                 self._sig_dropped_reported = 0
                 self._emit_due()  # the t = 0 telemetry to the --out listeners, as at boot
+                self._flush()
         ack = mav.MAVLink_command_ack_message(
             MAV_CMD_LOCKSTEP_RESET, result, 0, 0, directive.target_system, directive.target_component
         )
@@ -394,8 +429,7 @@ class VehicleServer:
         assert isinstance(self.clock, LockstepClock)
         if adv.target_ms is not None:
             if adv.target_ms == peer.last_burst_target_ms and adv.ticks == 0:
-                for buf in peer.last_burst:  # a repeat: the interval again, nothing stepped
-                    self._send_bytes(buf, addr)
+                peer.outbox.extend(peer.last_burst)  # a repeat: the interval again, nothing stepped
                 return
             if adv.ticks == 0 and adv.target_ms < round(self.ap.t_s * 1000.0):
                 return  # a stale repeat of an older interval: the client has moved on
@@ -412,10 +446,11 @@ class VehicleServer:
                 peer.burst = None
                 return
         frames, peer.burst = peer.burst, None
+        queued = len(peer.outbox)
         self._send_peer(addr, peer, [self._advance_ack(adv, MAV_RESULT_ACCEPTED, len(frames))])
         if adv.target_ms is not None:
-            ack = peer.encoder.last_frame
-            peer.last_burst = [*frames, ack] if ack is not None else frames
+            ack = peer.outbox[queued:]  # the ACK's frame (none if it could not be packed)
+            peer.last_burst = [*frames, *ack]
             peer.last_burst_target_ms = adv.target_ms
 
     def tick(self) -> None:
@@ -428,6 +463,8 @@ class VehicleServer:
                 self.ap.say(f"Sim tick error: {type(exc).__name__}: {exc}"[:50], MAV_SEVERITY_WARNING)
             self.ap.tick_index += 1
         self._emit_due()
+        if not self.clock.lockstep:
+            self._flush()  # lockstep: the interval's frames go out with its ACK
 
     def _drain_socket(self, budget: int = 512) -> None:
         for _ in range(budget):
@@ -472,6 +509,7 @@ class VehicleServer:
             sel.register(self.config.exit_on_eof_fd, selectors.EVENT_READ, "parent")
         try:
             self._emit_due()  # telemetry due at t = 0 (to --out listeners)
+            self._flush()
             while not self._stop:
                 timeout = self._run_due_ticks()
                 for key, _ in sel.select(timeout):

@@ -102,6 +102,7 @@ class LockstepLink:
             self.mav.signing.sign_outgoing = True
             self.mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
         self.raw: list[bytes] = []
+        self._pending: list = []  # messages received, not yet returned
 
     def send(self, msg) -> None:
         """Pack and send one message."""
@@ -117,17 +118,21 @@ class LockstepLink:
         """Receive messages until ``until(msg)`` is true (returns all including that one)."""
         out = []
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
+        while True:
+            while self._pending:  # a datagram carries several messages: the rest wait for the next call
+                m = self._pending.pop(0)
+                out.append(m)
+                if until is not None and until(m):
+                    return out
+            if time.monotonic() >= deadline:
+                break
             self.sock.settimeout(max(0.01, deadline - time.monotonic()))
             try:
                 data, _ = self.sock.recvfrom(65535)
             except TimeoutError:
                 break
             self.raw.append(data)
-            for m in self.mav.parse_buffer(data) or []:
-                out.append(m)
-                if until is not None and until(m):
-                    return out
+            self._pending.extend(self.mav.parse_buffer(data) or [])
         if until is not None:
             raise TimeoutError(f"no matching message within {timeout_s} s ({len(out)} received)")
         return out

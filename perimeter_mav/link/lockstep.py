@@ -53,6 +53,7 @@ class LockstepDriver:
         self.links = list(links)
         for link in self.links:
             link.dedupe = True
+            link.defer_setpoints = True  # a tick's position target rides in its advance's datagram
         self.clock = clock
         self.t_ms: dict[str, int] = {}  # each vehicle's sim time (ms) after the last completed advance
         self._pending: dict[str, _Pending] = {}

@@ -43,6 +43,8 @@ from perimeter_mav.link.errors import (
     NoListenerError,
     SigningError,
 )
+from perimeter_mav.mavcodec import FastMAVLink
+from perimeter_mav.mavcodec import pack as pack_frame
 from perimeter_mav.mavwire import (
     ARDUCOPTER_MODES,
     ARDUROVER_MODES,
@@ -94,6 +96,7 @@ __all__ = [
 
 SEQ_WINDOW = 64  # frames whose sequence numbers count as "seen" for lockstep de-duplication
 STAMP_MOD = 1 << 24  # setpoint stamps wrap here (exact in a float32 command parameter)
+MAX_DATAGRAM_BYTES = 1400  # deferred frames share a datagram with the next message up to this size
 REBOOT_BACKSTEP_S = 10.0  # a position this much older than the newest means the vehicle rebooted
 REASON_WAIT_S = 0.5  # after a refusal, how long to wait for the STATUSTEXT that says why
 REFUSED_LIMIT = 3  # "port unreachable" answers before a UDP endpoint is declared without listener
@@ -218,7 +221,7 @@ class VehicleLink:
         self.name = name
         self.endpoint = parse_endpoint(endpoint) if isinstance(endpoint, str) else endpoint
         self.transport: Transport = open_transport(self.endpoint)
-        self.mav = M.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self.mav = FastMAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self.mav.robust_parsing = True
         self.signing = bool(signing_key)
         if signing_key:
@@ -257,6 +260,10 @@ class VehicleLink:
         self.keepalive: Callable[[], None] | None = None
         #: drop frames whose sequence number was seen among the last ``SEQ_WINDOW`` (lockstep replays)
         self.dedupe = False
+        #: lockstep: position targets wait for the next advance and go out in its datagram (set by the
+        #: LockstepDriver; every other message is sent at once, behind them)
+        self.defer_setpoints = False
+        self._outbox: list[bytes] = []
         #: ``time_boot_ms`` stamp of the newest position target sent and the message itself (lockstep)
         self.setpoint_stamp_ms = 0
         self.last_setpoint: Message | None = None
@@ -271,7 +278,9 @@ class VehicleLink:
 
     # ----------------------------------------------------------------- plumbing
     def close(self) -> None:
-        """Close the transport."""
+        """Close the transport (deferred frames are sent first)."""
+        with contextlib.suppress(OSError):
+            self.flush()
         self._sel.close()
         self.transport.close()
 
@@ -286,17 +295,39 @@ class VehicleLink:
             return (self.want_sysid or 0, self.want_compid or 0)
         return self.heartbeat.sysid, self.heartbeat.compid
 
-    def send(self, msg: Message) -> float:
-        """Encode and send one message; returns time.monotonic() after it left the socket."""
-        buf = msg.pack(self.mav)
+    def send(self, msg: Message, *, defer: bool = False) -> float:
+        """Encode and send one message; returns time.monotonic() after it left the socket.
+
+        ``defer``: keep the frame and send it in front of the next message sent without ``defer``, in the
+        same datagram (the lockstep driver's advance carries the tick's position target that way: one
+        datagram, one wake-up of the vehicle, instead of two).
+        """
+        buf = pack_frame(msg, self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
-        self.transport.send(buf)
         self.counters.tx_messages += 1
         if self.taps:
             now = time.time()
             for tap in self.taps:
-                tap("tx", bytes(buf), now)
+                tap("tx", buf, now)
+        if defer:
+            self._outbox.append(buf)
+            return self.clock()
+        if self._outbox:
+            queued = b"".join(self._outbox)
+            self._outbox.clear()
+            if len(queued) + len(buf) <= MAX_DATAGRAM_BYTES:
+                buf = queued + buf
+            else:
+                self.transport.send(queued)
+        self.transport.send(buf)
         return self.clock()
+
+    def flush(self) -> None:
+        """Send the deferred frames now (nothing if there are none)."""
+        if self._outbox:
+            queued = b"".join(self._outbox)
+            self._outbox.clear()
+            self.transport.send(queued)
 
     def pump(self, *, until_position: bool = False) -> int:
         """Read and decode everything that is ready; returns the number of messages handled.
@@ -922,7 +953,7 @@ class VehicleLink:
             0.0,
         )
         self.last_setpoint = msg
-        return self.send(msg)
+        return self.send(msg, defer=self.defer_setpoints)
 
     def send_global_setpoint(
         self, lat_deg: float, lon_deg: float, alt_m: float, vel_ned_mps: FloatArray | None = None
@@ -952,4 +983,4 @@ class VehicleLink:
             0.0,
         )
         self.last_setpoint = msg
-        return self.send(msg)
+        return self.send(msg, defer=self.defer_setpoints)

@@ -205,6 +205,7 @@ class GameRunner:
         self._stream: dict[str, FloatArray] = {}
         self._stream_sent_s = 0.0
         self.spin_s = LOCKSTEP_SPIN_S
+        self._begun = False  # lockstep: the advance of the coming period has been asked for already
         self._restore: list[tuple[_Agent, str, float]] = []
         self._refs: dict[str, FloatArray] = {}  # position_velocity form: each player's reference
         self._trims: dict[str, float] = {}  # speed trim gains
@@ -245,7 +246,8 @@ class GameRunner:
         self.d.link.pump(until_position=until_position)
         self.a.link.pump(until_position=until_position)
 
-    def _lockstep_step(self, fresh_states: bool) -> None:
+    def _lockstep_begin(self) -> float:
+        """Ask both vehicles for the next period (with the position targets sent since); returns when."""
         driver = self.driver
         assert driver is not None
         while driver.in_flight:  # the previous interval must be whole before time moves on
@@ -253,6 +255,15 @@ class GameRunner:
                 self._wait_any(0.005)
         self.stats.lockstep_repeats = driver.repeats
         driver.begin(self._dt_ms)
+        self._begun = True
+        return time.monotonic()
+
+    def _lockstep_step(self, fresh_states: bool) -> None:
+        driver = self.driver
+        assert driver is not None
+        if not self._begun:
+            self._lockstep_begin()
+        self._begun = False
         links = (self.d.link, self.a.link)
         targets = [driver.pending_target_ms(lk) or 0 for lk in links]
 
@@ -751,6 +762,8 @@ class GameRunner:
                 return rec, base_record
             # --- decide and command (on the newest states there are: a stale one is the degraded case)
             t_sent, dcmd, acmd, d_pos, a_pos = self.decide_and_send(t, pd, pa)
+            if self.lockstep:  # the targets leave with the next period's advance: ask for it now
+                t_sent = self._lockstep_begin()
             newer = max(dl.rx_mono_s, al.rx_mono_s)
             self.stats.ticks += 1
             self.stats.latency_us.append((t_sent - newer) * 1e6)

@@ -67,7 +67,9 @@ def test_lockstep_over_a_lossy_link_gives_the_same_result_bit_for_bit(fault_prox
     assert lossy.get("error") is None, lossy.get("error")
     for key in OUTCOME:
         assert lossy[key] == clean[key], key
-    assert all(c["down"]["dropped"] > 10 and c["up"]["dropped"] > 5 for c in counters), counters
+    # the faults did happen, both ways (a tick is one datagram each way per vehicle: ~300 per link here)
+    assert sum(c["down"]["dropped"] for c in counters) > 10, counters
+    assert sum(c["up"]["dropped"] for c in counters) > 10, counters
     assert lossy["loop"]["lockstep_repeats"] > 10
 
 
