@@ -182,7 +182,14 @@ def run_sitl_game(
     ArduPilot: Copter defender and Rover intruder; PX4: SIH quad and ackermann rover. The vehicles are
     always stopped afterwards, Ctrl-C included.
     """
-    from perimeter_mav.runner.sitl import ArduPilotBuild, PX4Build, free_instance, start_ardupilot, start_px4
+    from perimeter_mav.runner.sitl import (
+        ArduPilotBuild,
+        PX4Build,
+        free_instance,
+        free_px4_instance,
+        start_ardupilot,
+        start_px4,
+    )
 
     d_home, a_home = start_homes(s)
     procs = []
@@ -214,8 +221,10 @@ def run_sitl_game(
             )
         else:
             px4 = PX4Build.find(sitl_dir)
-            procs.append(start_px4("defender", px4, model="quad", instance=0, home=d_home, speedup=speedup))
-            procs.append(start_px4("intruder", px4, model="rover", instance=1, home=a_home, speedup=speedup))
+            n = free_px4_instance()
+            procs.append(start_px4("defender", px4, model="quad", instance=n, home=d_home, speedup=speedup))
+            m = free_px4_instance(n + 1)
+            procs.append(start_px4("intruder", px4, model="rover", instance=m, home=a_home, speedup=speedup))
         log(
             f"vehicles up: defender {procs[0].url} ({procs[0].ready_line}), intruder {procs[1].url} "
             f"({procs[1].ready_line}); waiting for them to boot"

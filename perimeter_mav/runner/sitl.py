@@ -30,6 +30,8 @@ from typing import Literal
 from perimeter_mav.runner.processes import SimStartError, VehicleProcess
 
 PX4_OFFBOARD_BASE_PORT = 14540
+# PX4 SITL instance N binds these UDP ports (px4-rc.mavlink): GCS link, offboard link, payload, gimbal, SIH
+PX4_LOCAL_BASE_PORTS = (18570, 14580, 14280, 13030, 19450)
 
 
 class SitlBuildError(SimStartError):
@@ -245,6 +247,9 @@ def start_px4(
     port = PX4_OFFBOARD_BASE_PORT + instance
     if not _ports_free([port], socket.SOCK_DGRAM):
         raise SimStartError(f"{name}: UDP port {port} (PX4 instance {instance}'s offboard link) is in use")
+    busy = [b + instance for b in PX4_LOCAL_BASE_PORTS if not _ports_free([b + instance], socket.SOCK_DGRAM)]
+    if busy:
+        raise SimStartError(f"{name}: UDP ports {busy} (PX4 instance {instance}'s own links) are in use")
     work = tempfile.TemporaryDirectory(prefix=f"perimeter-px4-{name}-")
     cwd = Path(work.name)
     env = dict(os.environ)
@@ -263,6 +268,8 @@ def start_px4(
         name,
         proc,
         endpoint=f"udpin:127.0.0.1:{port}",
+        # the GCS link: it answers whoever writes to its local port (QGroundControl's side, 14550, stays free)
+        second_endpoint=f"udpout:127.0.0.1:{PX4_LOCAL_BASE_PORTS[0] + instance}",
         workdir=work,
         log=log,
         ready_line=f"PX4 SIH {env['PX4_SIM_MODEL']} -i {instance} x{speedup:g} in {cwd}",
@@ -280,6 +287,15 @@ def _check_started(sp: SitlProcess, settle_s: float = 0.5) -> None:
             sp.stop()
             raise SimStartError(f"{sp.name}: the SITL exited at once (code {sp.proc.returncode}):\n{tail}")
         time.sleep(0.05)
+
+
+def free_px4_instance(first: int = 0) -> int:
+    """A PX4 SITL instance number whose UDP ports (offboard 14540 + N and its own, above) are free."""
+    for n in range(first, first + 10):  # from the 11th on, PX4 shares one offboard port
+        ports = [PX4_OFFBOARD_BASE_PORT + n, *(b + n for b in PX4_LOCAL_BASE_PORTS)]
+        if _ports_free(ports, socket.SOCK_DGRAM):
+            return n
+    raise SimStartError("no free PX4 SITL instance number among the first 10")
 
 
 def free_instance(first: int = 0, *, base_ports: tuple[int, ...] = (5760, 5762, 5763, 5501)) -> int:

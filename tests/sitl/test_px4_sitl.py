@@ -1,0 +1,98 @@
+"""The runner against real PX4 SITL with SIH: a quad defender, an ackermann rover intruder (PMAV_PX4_SITL).
+
+Each game starts both instances itself (the runner meets autopilots that are still booting). Bars from
+issue "Fly real autopilots": same winner and terminal event as first order, t_final at most 3 s later, and
+l_d / R within 0.08 of what perimeter-sim's PX4 flavour gives for the same scenario.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from importlib.resources import files
+from pathlib import Path
+
+import pytest
+
+from perimeter_mav.link import VehicleLink
+from perimeter_mav.mavwire import mavlink2 as M
+from perimeter_mav.runner.demo import play_on_links, run_sim_game, start_homes
+from perimeter_mav.runner.sitl import free_px4_instance, start_px4
+from perimeter_mav.scenario import load_scenario
+
+pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+REPO = Path(__file__).resolve().parents[2]
+DEMO = str(files("mission") / "demo.toml")
+
+
+def _start_pair(build, procs):
+    s = load_scenario(DEMO)
+    d_home, a_home = start_homes(s)
+    n = free_px4_instance()
+    procs.append(start_px4("defender", build, model="quad", instance=n, home=d_home))
+    m = free_px4_instance(n + 1)
+    procs.append(start_px4("intruder", build, model="rover", instance=m, home=a_home))
+    return s, procs[-2], procs[-1]
+
+
+def test_demo_scenario_on_px4_sih(px4_build, sitl_procs):
+    s, d, a = _start_pair(px4_build, sitl_procs)
+    result = play_on_links(s, d.url, a.url, lockstep=False, log=lambda _m: None).to_json()
+    fo = result["first_order"]
+    assert result.get("error") is None, result.get("error")
+    assert result["winner"] == fo["winner"] == "intruder"
+    assert result["terminal_event"] == fo["terminal_event"] == "breach"
+    assert result["t_final_s"] - fo["t_final_s"] <= 3.0, (result["t_final_s"], fo["t_final_s"])
+    texts = [e["text"] for e in result["events"]]
+    assert any("waiting for the autopilot to be ready" in t for t in texts)  # it met a booting PX4
+    sim = run_sim_game(s, lockstep=True, autopilot="px4", log=lambda _m: None)
+    assert sim.error is None, sim.error
+    assert abs(result["l_d_over_R"] - sim.l_d_over_R) <= 0.08, (result["l_d_over_R"], sim.l_d_over_R)
+
+
+@pytest.mark.parametrize(("action", "event"), [("disarm", "vehicle_disarmed"), ("rtl", "mode_changed")])
+def test_pilot_disarm_or_rtl_on_the_gcs_link_ends_the_game(px4_build, sitl_procs, tmp_path, action, event):
+    _, d, a = _start_pair(px4_build, sitl_procs)
+    out = tmp_path / "r.json"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "perimeter_mav.cli", "play", DEMO, "--defender", d.url, "--intruder", a.url,
+         "--json", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+        start_new_session=True,
+    )  # fmt: skip
+    pilot = VehicleLink(d.second_endpoint, name="pilot", source_system=254)  # PX4's GCS link (18570 + N)
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if "game start" in line:
+                break
+        time.sleep(1.0)
+        pilot.connect(10.0)
+        if action == "disarm":
+            pilot.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (0, 21196))  # forced, in flight
+        else:
+            pilot.send_set_mode("AUTO.RTL")
+        t_sent = time.monotonic()
+        proc.wait(60)
+        reaction_wall_s = time.monotonic() - t_sent
+    finally:
+        pilot.close()
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 1
+    result = json.loads(out.read_text())
+    assert result["terminal_event"] == event, result.get("error")
+    assert result["error"].startswith("defender:")
+    if action == "rtl":
+        assert "AUTO.RTL" in result["error"]
+    texts = [e["text"] for e in result["events"]]
+    assert "intruder: holding in AUTO.LOITER" in texts
+    assert reaction_wall_s < 15.0
