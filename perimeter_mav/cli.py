@@ -84,7 +84,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if "--json" in args.extra:
         args.extra.remove("--json")
         args.json = True
-    if args.what in ("soak", "faults"):  # their own options follow the name
+    if args.what in ("soak", "faults", "experiment"):  # their own options follow the name
         module = importlib.import_module(f"mission.bench.{args.what}")
         return int(module.main([*args.extra, *(["--json"] if args.json else [])]))
     if args.extra:
@@ -441,13 +441,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser(
         "bench",
-        help="benchmarks (mission/bench: solver, physics, sim, loop, recorder, soak, faults)",
+        help="benchmarks (mission/bench: solver, physics, sim, loop, recorder, soak, faults, experiment)",
         allow_abbrev=False,
     )
-    bench.add_argument("what", choices=[*_BENCH_MODULES, "soak", "faults"], help="what to measure")
+    bench.add_argument(
+        "what", choices=[*_BENCH_MODULES, "soak", "faults", "experiment"], help="what to measure"
+    )
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument(
-        "extra", nargs=argparse.REMAINDER, help="soak / faults: their own options (see --help of each)"
+        "extra",
+        nargs=argparse.REMAINDER,
+        help="soak / faults / experiment: their own options (see --help of each)",
     )
     bench.set_defaults(func=_cmd_bench)
     return parser

@@ -9,6 +9,7 @@
 | recorder | ``recorder`` | the Rerun recorder's cost per tick |
 | soak | ``soak`` | many games in one process: descriptors, threads, memory flat |
 | faults | ``faults`` | games over lossy links: completion share (realtime), bit-for-bit (lockstep) |
+| experiment | ``experiment`` | sweep throughput: fixed cost per run and runs per minute, fresh vs reused vehicles |
 
 Benchmarks sit above the library and the simulator (they import both), like the experiments.
 """

@@ -28,6 +28,7 @@ from mission.experiments import compare, scale
 from mission.experiments.runs import FILES_KEY, RunSpec, execute, execute_detached, worker_init, worker_pool
 from mission.experiments.store import ResultStore, write_csv
 
+DEFAULT_WORKERS = max(1, min(3, (os.cpu_count() or 1) + 1))  # parallel local runs
 DEFAULT_TRIALS = {("scale", "point"): 1, ("scale", "sim"): 3, ("compare", "point"): 1, ("compare", "sim"): 1}
 
 
@@ -368,8 +369,8 @@ def build_experiment_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--workers",
         type=int,
-        default=max(1, min(3, (os.cpu_count() or 1) + 1)),
-        help="parallel runs (default 3)",
+        default=DEFAULT_WORKERS,
+        help=f"parallel runs (default {DEFAULT_WORKERS}: cores + 1, at most 3)",
     )
     p.add_argument(
         "--out",
