@@ -16,7 +16,7 @@ from perimeter_mav.link.tlog import LINK_DEFENDER_RX, LINK_INTRUDER_RX, TlogWrit
 from perimeter_mav.link.vehicle_link import LocalState, VehicleLink
 from perimeter_mav.records import GameResult
 from perimeter_mav.runner.game_runner import Attachment, GameRunner
-from perimeter_mav.runner.processes import sim_pair
+from perimeter_mav.runner.processes import SimPool, SimProcess, VehicleStart, sim_pair
 from perimeter_mav.scenario import Scenario
 from perimeter_mav.telemetry.base import Recorder
 
@@ -140,18 +140,27 @@ def run_sim_game(
     defender_args: tuple[str, ...] = (),
     intruder_args: tuple[str, ...] = (),
     sensors: tuple[Sensor | None, Sensor | None] = (None, None),
+    seed: int = 0,
+    thrust_scale: float = 1.0,
+    motor_tau_scale: float = 1.0,
+    pool: SimPool | None = None,
     tlog: str | Path | None = None,
     gcs: str | None = None,
 ) -> GameResult:
-    """Start two perimeter-sim processes, play the scenario on them, stop them.
+    """Play the scenario on two perimeter-sim processes: fresh ones, or a ``pool``'s pair reset for it.
+
+    Without a pool (or in realtime) the processes are started for this game and stopped after it; with one
+    (lockstep) they come from it, reset to this game's start.
 
     ``extra_sim_args`` go to both vehicles, ``defender_args`` / ``intruder_args`` to one (e.g.
-    ``("--fdm=jsbsim",)`` for the defender: the rover has one model only).
+    ``("--fdm=jsbsim",)`` for the defender: the rover has one model only). ``seed`` is both vehicles' model
+    seed (the wind's too, unless the wind spec pins its own); ``thrust_scale`` / ``motor_tau_scale`` are
+    the defender's motor tolerances. A game on a reset pair gives, bit for bit, the result of a fresh pair.
     """
-    d_home, a_home = sim_homes(s)
+    d_home, a_home = start_homes(s)
     clock = ["--lockstep"] if lockstep else ["--speedup", f"{speedup:g}"]
     intruder_vehicle = "rover" if s.intruder_vehicle == "rover" else "quad"
-    d_args = [
+    d_static = [
         "--vehicle",
         "quad",
         "--autopilot",
@@ -160,12 +169,11 @@ def run_sim_game(
         "0",
         "--sysid",
         "1",
-        f"--home={d_home}",
         *clock,
         *extra_sim_args,
         *defender_args,
     ]
-    a_args = [
+    a_static = [
         "--vehicle",
         intruder_vehicle,
         "--autopilot",
@@ -174,15 +182,16 @@ def run_sim_game(
         "1",
         "--sysid",
         "2",
-        f"--home={a_home}",
         *clock,
         *extra_sim_args,
         *intruder_args,
     ]
-    with sim_pair(d_args, a_args) as (dp, ap):
-        log(
-            f"vehicles up: defender {dp.url}, intruder {ap.url} ({'lockstep' if lockstep else f'x{speedup:g}'})"
-        )
+    d_setup = VehicleStart(home_arg(d_home), seed, thrust_scale, motor_tau_scale)
+    a_setup = VehicleStart(home_arg(a_home), seed)
+
+    def play(dp: SimProcess, ap: SimProcess) -> GameResult:
+        how = "lockstep" if lockstep else f"x{speedup:g}"
+        log(f"vehicles up: defender {dp.url}, intruder {ap.url} ({how})")
         result = play_on_links(
             s,
             dp.url,
@@ -198,6 +207,11 @@ def run_sim_game(
         result.autopilot = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
         result.vehicles = {"defender": dp.ready_line, "intruder": ap.ready_line}
         return result
+
+    if pool is not None and lockstep:
+        return pool.play((d_static, d_setup), (a_static, a_setup), play)
+    with sim_pair([*d_static, *d_setup.args()], [*a_static, *a_setup.args()]) as (dp, ap):
+        return play(dp, ap)
 
 
 def run_sitl_game(
@@ -217,7 +231,14 @@ def run_sitl_game(
     ArduPilot: Copter defender and Rover intruder; PX4: SIH quad and ackermann rover. The vehicles are
     always stopped afterwards, Ctrl-C included.
     """
-    from perimeter_mav.runner.sitl import ArduPilotBuild, PX4Build, free_instance, start_ardupilot, start_px4
+    from perimeter_mav.runner.sitl import (
+        ArduPilotBuild,
+        PX4Build,
+        free_instance,
+        free_px4_instance,
+        start_ardupilot,
+        start_px4,
+    )
 
     d_home, a_home = start_homes(s)
     procs = []
@@ -249,8 +270,10 @@ def run_sitl_game(
             )
         else:
             px4 = PX4Build.find(sitl_dir)
-            procs.append(start_px4("defender", px4, model="quad", instance=0, home=d_home, speedup=speedup))
-            procs.append(start_px4("intruder", px4, model="rover", instance=1, home=a_home, speedup=speedup))
+            n = free_px4_instance()
+            procs.append(start_px4("defender", px4, model="quad", instance=n, home=d_home, speedup=speedup))
+            m = free_px4_instance(n + 1)
+            procs.append(start_px4("intruder", px4, model="rover", instance=m, home=a_home, speedup=speedup))
         log(
             f"vehicles up: defender {procs[0].url} ({procs[0].ready_line}), intruder {procs[1].url} "
             f"({procs[1].ready_line}); waiting for them to boot"
