@@ -13,7 +13,8 @@ from collections.abc import Callable, Sequence
 from typing import NoReturn
 
 from perimeter_mav.game.errors import GameInputError
-from perimeter_mav.link.endpoint import EndpointError
+from perimeter_mav.link.endpoint import EndpointError, parse_endpoint
+from perimeter_mav.link.tlog import TlogError
 from perimeter_mav.records import GameResult
 from perimeter_mav.runner.processes import SimStartError
 from perimeter_mav.scenario import Scenario, ScenarioError
@@ -84,7 +85,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if "--json" in args.extra:
         args.extra.remove("--json")
         args.json = True
-    if args.what in ("soak", "faults"):  # their own options follow the name
+    if args.what in ("soak", "faults", "experiment"):  # their own options follow the name
         module = importlib.import_module(f"mission.bench.{args.what}")
         return int(module.main([*args.extra, *(["--json"] if args.json else [])]))
     if args.extra:
@@ -137,7 +138,13 @@ def _summary_lines(result: GameResult) -> list[str]:
             th = "n/a" if theory is None else f"{theory:.4f}"
             lines.append(f"{key.replace('_over_R', ' / R')}: {m} (first-order: {th})")
     loop = result.loop
-    if loop.ticks:
+    if result.replay is not None:
+        rp = result.replay
+        lines.append(
+            f"replayed from {rp['tlog']}: {loop.ticks} ticks, defender system {rp['defender_sysid']}, "
+            f"intruder system {rp['intruder_sysid']}, clocks paired by {rp['clock_offset_from']}"
+        )
+    elif loop.ticks and loop.decision_latency_us_median is not None:
         lines.append(
             f"loop: {loop.ticks} ticks, decision latency median {loop.decision_latency_us_median:.0f} us, "
             f"p99 {loop.decision_latency_us_p99:.0f} us, {loop.realtime_factor:.1f}x real time"
@@ -179,9 +186,28 @@ def _finish(args: argparse.Namespace, result: GameResult) -> int:
         )
     for line in _summary_lines(result):
         print(line)
+    if result.tlog is not None:
+        t = result.tlog
+        if t.get("error"):
+            print(f"perimeter-mav {args.command}: {t['error']}", file=sys.stderr)
+        print(
+            f"telemetry log written to {t['path']} ({t['frames']} frames; replay it with: perimeter-mav replay)"
+        )
+    if result.gcs is not None:
+        g = result.gcs
+        print(
+            f"ground station {g['endpoint']}: {g['to_gcs']} frames mirrored, {g['from_gcs']} received, "
+            f"routed {g['routed'] or 'none'}, not forwarded {g['dropped'] or 'none'}"
+        )
     if args.json:
         print(f"result written to {args.json}")
     return 0 if result.winner else 1
+
+
+def _check_gcs(args: argparse.Namespace) -> None:
+    """A bad ``--gcs`` URL is one line and exit 2, before any vehicle is started."""
+    if args.gcs is not None:
+        parse_endpoint(args.gcs)
 
 
 def _recorder(args: argparse.Namespace, scenario: Scenario) -> Recorder:
@@ -228,6 +254,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if args.sitl:
         return _demo_sitl(args, scenario)
     lockstep, speedup = _clock_args(args)
+    _check_gcs(args)
     print(f"{scenario.name}: defender quadrotor vs ground intruder on two perimeter-sim processes")
     rec = _recorder(args, scenario)
     result = _recorded(
@@ -242,6 +269,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             warn=_warn(args),
             defender_args=(f"--fdm={args.fdm}",),
             extra_sim_args=(f"--wind={args.wind}",) if args.wind else (),
+            tlog=args.tlog,
+            gcs=args.gcs,
         ),
     )
     if args.rrd:
@@ -269,6 +298,7 @@ def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
     if not speedup > 0:
         raise CliError(f"perimeter-mav demo: --speedup {speedup} must be > 0")
     what = "ArduCopter + Rover" if args.sitl == "ardupilot" else "PX4 SIH quad + ackermann rover"
+    _check_gcs(args)
     print(f"{scenario.name}: {what} SITL from {sitl_dir}, x{speedup:g}")
     rec = _recorder(args, scenario)
     result = _recorded(
@@ -281,6 +311,8 @@ def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
             recorder=r,
             log=_log(args),
             warn=_warn(args),
+            tlog=args.tlog,
+            gcs=args.gcs,
         ),
     )
     if args.rrd:
@@ -293,17 +325,9 @@ def _cmd_play(args: argparse.Namespace) -> int:
     from perimeter_mav.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    center = None
-    if args.center:
-        try:
-            parts = [float(v) for v in args.center.split(",")]
-        except ValueError:
-            parts = []
-        if len(parts) != 3 or not all(math.isfinite(v) for v in parts):
-            raise CliError(f"perimeter-mav play: --center {args.center!r} must be LAT,LON,ALT_M")
-        center = (parts[0], parts[1], parts[2])
+    center = _parse_center(args.center, "play")
     if args.dry_run:
-        from perimeter_mav.runner.game_runner import first_order_reference
+        from perimeter_mav.runner.outcome import first_order_reference
 
         print(f"dry run of {scenario.name} (nothing armed, no vehicle contacted):")
         print(
@@ -322,6 +346,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
             f"l_d / R = {fo.l_d_over_R}, l_s / R = {fo.l_s_over_R}"
         )
         return 0
+    _check_gcs(args)
     rec = _recorder(args, scenario)
     result = _recorded(
         rec,
@@ -335,6 +360,8 @@ def _cmd_play(args: argparse.Namespace) -> int:
             recorder=r,
             log=_log(args),
             warn=_warn(args),
+            tlog=args.tlog,
+            gcs=args.gcs,
         ),
     )
     if args.rrd:
@@ -430,6 +457,60 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _link_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--tlog",
+        metavar="PATH",
+        help="write every MAVLink frame of both links, both directions, to a telemetry log (.tlog)",
+    )
+    p.add_argument(
+        "--gcs",
+        metavar="URL",
+        help="mirror both vehicles to a ground station and route its commands back, e.g. udpout:127.0.0.1:14550",
+    )
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    """``perimeter-mav replay FLIGHT.tlog --scenario S.toml``: the game a telemetry log holds."""
+    from perimeter_mav.replay import ReplayError, replay_tlog
+    from perimeter_mav.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    center = _parse_center(args.center, "replay")
+    rec = _recorder(args, scenario)
+    try:
+        result = _recorded(
+            rec,
+            lambda r: replay_tlog(
+                args.tlog,
+                scenario,
+                defender_sysid=args.defender_sysid,
+                intruder_sysid=args.intruder_sysid,
+                center=center,
+                start_s=args.start_s,
+                recorder=r,
+                log=_log(args),
+            ),
+        )
+    except ReplayError as exc:
+        raise CliError(f"perimeter-mav replay: {exc}") from None
+    if args.rrd:
+        print(f"recording written to {args.rrd} (open it with: perimeter-mav view {args.rrd})")
+    return _finish(args, result)
+
+
+def _parse_center(text: str | None, command: str) -> tuple[float, float, float] | None:
+    if not text:
+        return None
+    try:
+        parts = [float(v) for v in text.split(",")]
+    except ValueError:
+        parts = []
+    if len(parts) != 3 or not all(math.isfinite(v) for v in parts):
+        raise CliError(f"perimeter-mav {command}: --center {text!r} must be LAT,LON,ALT_M")
+    return (parts[0], parts[1], parts[2])
+
+
 def _rerun_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", metavar="PATH", help="save a Rerun recording (.rrd)")
     p.add_argument(
@@ -468,6 +549,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--json", metavar="PATH", help="write the result JSON here")
     _rerun_flags(demo)
+    _link_flags(demo)
     clock = demo.add_mutually_exclusive_group()
     clock.add_argument("--speedup", type=_finite, help="realtime simulation, sped up X times")
     clock.add_argument("--lockstep", action="store_true", help="deterministic lockstep (the default)")
@@ -506,6 +588,7 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--center", metavar="LAT,LON,ALT_M", help="hemisphere centre (default: the scenario's)")
     play.add_argument("--json", metavar="PATH", help="write the result JSON here")
     _rerun_flags(play)
+    _link_flags(play)
     play.add_argument(
         "--lockstep", action="store_true", help="drive perimeter-sim vehicles started with --lockstep"
     )
@@ -557,6 +640,31 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument("--quiet", action="store_true", help="only the result")
     ident.set_defaults(func=_cmd_identify)
 
+    replay = sub.add_parser(
+        "replay",
+        help="the game a telemetry log (.tlog) holds: trajectories, theta*, payoff, outcome, l_d / l_s",
+        description="Replay a flown game from a .tlog (this project's --tlog, or MAVProxy's / QGroundControl's) "
+        "as a result JSON and a Rerun recording (docs/logs-and-gcs.md).",
+        allow_abbrev=False,
+    )
+    replay.add_argument("tlog", metavar="FLIGHT.tlog", help="the telemetry log")
+    replay.add_argument("--scenario", required=True, metavar="SCENARIO.toml", help="the game that was played")
+    replay.add_argument("--defender-sysid", type=int, metavar="N", help="the defender's MAVLink system id")
+    replay.add_argument("--intruder-sysid", type=int, metavar="M", help="the intruder's MAVLink system id")
+    replay.add_argument(
+        "--center", metavar="LAT,LON,ALT_M", help="hemisphere centre (default: the scenario's)"
+    )
+    replay.add_argument(
+        "--start-s",
+        type=_finite,
+        metavar="S",
+        help="the game's start on the defender's boot clock (s), when it cannot be found in the log",
+    )
+    replay.add_argument("--json", metavar="PATH", help="write the result JSON here")
+    _rerun_flags(replay)
+    replay.add_argument("--quiet", action="store_true", help="only the outcome")
+    replay.set_defaults(func=_cmd_replay)
+
     view = sub.add_parser("view", help="open a saved Rerun recording", allow_abbrev=False)
     view.add_argument("path", help="the .rrd file")
     view.add_argument(
@@ -570,13 +678,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser(
         "bench",
-        help="benchmarks (mission/bench: solver, physics, sim, loop, recorder, soak, faults)",
+        help="benchmarks (mission/bench: solver, physics, sim, loop, recorder, soak, faults, experiment)",
         allow_abbrev=False,
     )
-    bench.add_argument("what", choices=[*_BENCH_MODULES, "soak", "faults"], help="what to measure")
+    bench.add_argument(
+        "what", choices=[*_BENCH_MODULES, "soak", "faults", "experiment"], help="what to measure"
+    )
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument(
-        "extra", nargs=argparse.REMAINDER, help="soak / faults: their own options (see --help of each)"
+        "extra",
+        nargs=argparse.REMAINDER,
+        help="soak / faults / experiment: their own options (see --help of each)",
     )
     bench.set_defaults(func=_cmd_bench)
     return parser
@@ -593,7 +705,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GameInputError as exc:
         print(f"perimeter-mav: {exc}", file=sys.stderr)
         return 2
-    except (ScenarioError, EndpointError) as exc:
+    except (ScenarioError, EndpointError, TlogError) as exc:
         print(f"perimeter-mav: {exc}", file=sys.stderr)
         return 2
     except SimStartError as exc:

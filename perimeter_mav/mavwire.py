@@ -12,6 +12,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 __all__ = ["MAV_CMD_LOCKSTEP_ADVANCE", "mavlink2", "signing_key_from_text"]
 
 MAV_CMD_LOCKSTEP_ADVANCE = 31010  # MAV_CMD_USER_1: perimeter-sim's lockstep advance (param1 = seconds)
+MAV_CMD_LOCKSTEP_RESET = 31011  # MAV_CMD_USER_2: perimeter-sim back to boot (lockstep), at a home, reseeded
 
 SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01, the MAVLink 2 signing timestamp epoch
 
@@ -59,6 +60,15 @@ def px4_custom_mode(name: str) -> tuple[int, int]:
     main = PX4_MAIN[main_name]
     sub = PX4_AUTO_SUB[sub_name] if sub_name else 0
     return main, sub
+
+
+def mode_name(autopilot: int, mav_type: int, custom_mode: int) -> str:
+    """Name of a heartbeat's custom_mode in its autopilot's numbering (``?N`` when unknown)."""
+    if autopilot == mavlink2.MAV_AUTOPILOT_PX4:
+        return px4_mode_name(custom_mode)
+    rover = mav_type in (mavlink2.MAV_TYPE_GROUND_ROVER, mavlink2.MAV_TYPE_SURFACE_BOAT)
+    table = ARDUROVER_MODES if rover else ARDUCOPTER_MODES
+    return next((k for k, v in table.items() if v == custom_mode), f"?{custom_mode}")
 
 
 def px4_mode_name(custom_mode: int) -> str:

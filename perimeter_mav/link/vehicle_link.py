@@ -43,14 +43,18 @@ from perimeter_mav.link.errors import (
     NoListenerError,
     SigningError,
 )
+from perimeter_mav.link.frames import origin_of_local_frame
+from perimeter_mav.mavcodec import FastMAVLink
+from perimeter_mav.mavcodec import pack as pack_frame
 from perimeter_mav.mavwire import (
     ARDUCOPTER_MODES,
     ARDUROVER_MODES,
     MAV_CMD_LOCKSTEP_ADVANCE,
+    MAV_CMD_LOCKSTEP_RESET,
     SIGNING_EPOCH_UNIX_S,
     mavlink2,
+    mode_name,
     px4_custom_mode,
-    px4_mode_name,
     signing_key_from_text,
 )
 
@@ -93,6 +97,7 @@ __all__ = [
 
 SEQ_WINDOW = 64  # frames whose sequence numbers count as "seen" for lockstep de-duplication
 STAMP_MOD = 1 << 24  # setpoint stamps wrap here (exact in a float32 command parameter)
+MAX_DATAGRAM_BYTES = 1400  # deferred frames share a datagram with the next message up to this size
 REBOOT_BACKSTEP_S = 10.0  # a position this much older than the newest means the vehicle rebooted
 REASON_WAIT_S = 0.5  # after a refusal, how long to wait for the STATUSTEXT that says why
 REFUSED_LIMIT = 3  # "port unreachable" answers before a UDP endpoint is declared without listener
@@ -217,7 +222,7 @@ class VehicleLink:
         self.name = name
         self.endpoint = parse_endpoint(endpoint) if isinstance(endpoint, str) else endpoint
         self.transport: Transport = open_transport(self.endpoint)
-        self.mav = M.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self.mav = FastMAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self.mav.robust_parsing = True
         self.signing = bool(signing_key)
         if signing_key:
@@ -256,6 +261,10 @@ class VehicleLink:
         self.keepalive: Callable[[], None] | None = None
         #: drop frames whose sequence number was seen among the last ``SEQ_WINDOW`` (lockstep replays)
         self.dedupe = False
+        #: lockstep: position targets wait for the next advance and go out in its datagram (set by the
+        #: LockstepDriver; every other message is sent at once, behind them)
+        self.defer_setpoints = False
+        self._outbox: list[bytes] = []
         #: ``time_boot_ms`` stamp of the newest position target sent and the message itself (lockstep)
         self.setpoint_stamp_ms = 0
         self.last_setpoint: Message | None = None
@@ -270,7 +279,9 @@ class VehicleLink:
 
     # ----------------------------------------------------------------- plumbing
     def close(self) -> None:
-        """Close the transport."""
+        """Close the transport (deferred frames are sent first)."""
+        with contextlib.suppress(OSError):
+            self.flush()
         self._sel.close()
         self.transport.close()
 
@@ -285,17 +296,47 @@ class VehicleLink:
             return (self.want_sysid or 0, self.want_compid or 0)
         return self.heartbeat.sysid, self.heartbeat.compid
 
-    def send(self, msg: Message) -> float:
-        """Encode and send one message; returns time.monotonic() after it left the socket."""
-        buf = msg.pack(self.mav)
+    def send(self, msg: Message, *, defer: bool = False) -> float:
+        """Encode and send one message; returns time.monotonic() after it left the socket.
+
+        ``defer``: keep the frame and send it in front of the next message sent without ``defer``, in the
+        same datagram (the lockstep driver's advance carries the tick's position target that way: one
+        datagram, one wake-up of the vehicle, instead of two).
+        """
+        buf = pack_frame(msg, self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
-        self.transport.send(buf)
         self.counters.tx_messages += 1
         if self.taps:
             now = time.time()
             for tap in self.taps:
-                tap("tx", bytes(buf), now)
+                tap("tx", buf, now)
+        if defer:
+            self._outbox.append(buf)
+            return self.clock()
+        if self._outbox:
+            queued = b"".join(self._outbox)
+            self._outbox.clear()
+            if len(queued) + len(buf) <= MAX_DATAGRAM_BYTES:
+                buf = queued + buf
+            else:
+                self.transport.send(queued)
+        self.transport.send(buf)
         return self.clock()
+
+    def send_raw(self, frame: bytes) -> None:
+        """Send a frame someone else encoded (a ground station's, through a router) as it is; taps see it."""
+        self.transport.send(frame)
+        if self.taps:
+            now = time.time()
+            for tap in self.taps:
+                tap("tx", frame, now)
+
+    def flush(self) -> None:
+        """Send the deferred frames now (nothing if there are none)."""
+        if self._outbox:
+            queued = b"".join(self._outbox)
+            self._outbox.clear()
+            self.transport.send(queued)
 
     def pump(self, *, until_position: bool = False) -> int:
         """Read and decode everything that is ready; returns the number of messages handled.
@@ -428,6 +469,8 @@ class VehicleLink:
             self.heartbeat_rx_s = now
         self.counters.rx_messages += 1
         self.last_rx_s = now
+        if not self._addressed_to_us(msg):
+            return 0  # the answer to another client on the same link (a ground station behind a router)
         if mtype == "LOCAL_POSITION_NED":
             self._on_local_position(msg, now)
         elif mtype == "COMMAND_ACK":
@@ -483,6 +526,14 @@ class VehicleLink:
             self.on_message(msg)
         return 1
 
+    def _addressed_to_us(self, msg: Message) -> bool:
+        """Broadcast, or targeted at our system (and component): what MAVLink routing delivers to us."""
+        ts = getattr(msg, "target_system", 0)
+        if ts not in (0, self.mav.srcSystem):
+            return False
+        tc = getattr(msg, "target_component", 0)
+        return ts == 0 or tc in (0, self.mav.srcComponent)
+
     def _on_local_position(self, msg: Message, now: float) -> None:
         t = msg.time_boot_ms / 1000.0
         values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
@@ -537,10 +588,10 @@ class VehicleLink:
 
     def mode_name_of(self, custom_mode: int) -> str:
         """Name of a custom_mode value in this vehicle's numbering."""
-        if self.flavour == "px4":
-            return px4_mode_name(custom_mode)
-        table = ARDUROVER_MODES if self.is_rover else ARDUCOPTER_MODES
-        return next((k for k, v in table.items() if v == custom_mode), f"?{custom_mode}")
+        hb = self.heartbeat
+        if hb is None:
+            return f"?{custom_mode}"
+        return mode_name(hb.autopilot, hb.mav_type, custom_mode)
 
     def mode_number(self, name: str) -> tuple[int, int]:
         """``(custom_mode, mask)`` of a mode name: the heartbeat's custom_mode & mask equals it in that mode."""
@@ -598,8 +649,7 @@ class VehicleLink:
         if self.origin_geo is not None:
             return GeoOrigin(*self.origin_geo)
         if self.home is not None:
-            lat, lon, alt, local = self.home
-            return GeoOrigin(*GeoOrigin(lat, lon, alt).from_ned(-local))
+            return origin_of_local_frame(*self.home)
         raise LinkError(f"{self.name}: the vehicle has not reported GPS_GLOBAL_ORIGIN or HOME_POSITION")
 
     def raise_if_unusable(self) -> None:
@@ -690,8 +740,12 @@ class VehicleLink:
         *,
         timeout_s: float = 0.5,
         retries: int = 3,
-    ) -> object:
+        as_int: tuple[int, int, int] | None = None,
+    ) -> Message:
         """Send COMMAND_LONG and wait for its ACK (retrying with the confirmation counter).
+
+        ``as_int = (frame, x, y)`` sends COMMAND_INT instead: params 1-4 and 7 (z) as given, x and y integers
+        (latitude / longitude in 1e7 degrees).
 
         A refusal raises :class:`CommandRefusedError` carrying the autopilot's reason (the STATUSTEXT that
         came with it). No answer: :class:`SigningError`, :class:`NoListenerError`, :class:`LinkLostError`
@@ -710,7 +764,13 @@ class VehicleLink:
 
         for attempt in range(retries + 1):
             self.acks.pop(command, None)
-            self.send(self.mav.command_long_encode(sysid, compid, command, attempt, *p))
+            if as_int is None:
+                self.send(self.mav.command_long_encode(sysid, compid, command, attempt, *p))
+            else:
+                frame, x, y = as_int
+                self.send(
+                    self.mav.command_int_encode(sysid, compid, frame, command, 0, 0, *p[:4], x, y, p[6])
+                )
             got = self._wait_answer(timeout_s, ack)
             if got is None:
                 continue
@@ -803,6 +863,27 @@ class VehicleLink:
         """MAV_CMD_NAV_TAKEOFF to ``alt_m`` above home (ArduPilot semantics of param 7)."""
         self.command_long(M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan, math.nan, alt_m))
 
+    def reset_lockstep_vehicle(
+        self,
+        home: tuple[float, float, float, float],
+        *,
+        seed: int = 0,
+        thrust_scale: float = 1.0,
+        motor_tau_scale: float = 1.0,
+    ) -> None:
+        """perimeter-sim in lockstep back to boot at ``home`` (lat, lon, alt, heading), reseeded.
+
+        MAV_CMD_USER_2 (31011) as COMMAND_INT (docs/sim-mavlink.md, "Reset"); the vehicle forgets every link,
+        this one included: close it and connect anew for the next game.
+        """
+        lat, lon, alt, heading = home
+        self.command_long(
+            MAV_CMD_LOCKSTEP_RESET,
+            (heading, float(seed), thrust_scale, motor_tau_scale, 0.0, 0.0, alt),
+            as_int=(M.MAV_FRAME_GLOBAL, round(lat * 1e7), round(lon * 1e7)),
+            timeout_s=2.0,
+        )
+
     def run_prearm_checks(self) -> None:
         """MAV_CMD_RUN_PREARM_CHECKS: the autopilot reports what fails as STATUSTEXT (best effort)."""
         with contextlib.suppress(LinkError):
@@ -890,7 +971,7 @@ class VehicleLink:
             0.0,
         )
         self.last_setpoint = msg
-        return self.send(msg)
+        return self.send(msg, defer=self.defer_setpoints)
 
     def send_global_setpoint(
         self, lat_deg: float, lon_deg: float, alt_m: float, vel_ned_mps: FloatArray | None = None
@@ -920,4 +1001,4 @@ class VehicleLink:
             0.0,
         )
         self.last_setpoint = msg
-        return self.send(msg)
+        return self.send(msg, defer=self.defer_setpoints)

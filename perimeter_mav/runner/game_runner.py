@@ -29,22 +29,15 @@ import math
 import selectors
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import partial
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from perimeter_mav.game.breaching import warm_up
-from perimeter_mav.game.frames import relative_config
-from perimeter_mav.game.pointgame import (
-    PointGameConfig,
-    PointGameResult,
-    l_d_over_R,
-    l_s_over_R,
-    play_point_game,
-)
 from perimeter_mav.geo import GeoOrigin
 from perimeter_mav.link.errors import (
     CommandRefusedError,
@@ -58,8 +51,6 @@ from perimeter_mav.link.profiles import AutopilotProfile, UnsupportedAutopilotEr
 from perimeter_mav.link.vehicle_link import StatusText, VehicleLink
 from perimeter_mav.mavwire import mavlink2 as M
 from perimeter_mav.records import (
-    BaseRecord,
-    FirstOrder,
     GameEvent,
     GameResult,
     Level,
@@ -67,8 +58,12 @@ from perimeter_mav.records import (
     LoopSummary,
     TerminalRecord,
     TickRecord,
-    terminal_positions,
     winner_of,
+)
+from perimeter_mav.runner.outcome import (
+    TerminalDetector,
+    apply_outcome,
+    first_order_reference,
 )
 from perimeter_mav.runner.supervision import SupervisionError, Supervisor
 from perimeter_mav.scenario import Scenario
@@ -92,6 +87,28 @@ TRIM_WINDOW_S = 0.5  # speed trim: ground speed over this much of the vehicle's 
 SETTLE_S = 1.0  # start points: within tolerance this long, and no faster than SETTLE_SPEED_MPS over it
 SETTLE_SPEED_MPS = 0.2  # the climb is done within this of the takeoff altitude (or 5 % of it)
 WARNING_SEVERITY = 4  # MAV_SEVERITY_WARNING: STATUSTEXTs this severe or worse also go to the console
+
+
+class Attachment(Protocol):
+    """Something that rides along on the game's links: a .tlog writer, a ground-station router.
+
+    The runner registers ``fileno()`` (when not None) in the selector it waits on, calls ``poll()`` every
+    time it has waited (read what is ready; a router forwards the ground station's frames), and ``flush()``
+    after each tick's setpoints have gone out and while it waits outside the game loop, never between a
+    state's arrival and the decision on it.
+    """
+
+    def fileno(self) -> int | None:
+        """A descriptor to wait on, or None."""
+        ...
+
+    def poll(self) -> None:
+        """Read what is ready (non-blocking)."""
+        ...
+
+    def flush(self) -> None:
+        """Write / forward what is pending."""
+        ...
 
 
 class FenceError(RuntimeError):
@@ -166,11 +183,13 @@ class GameRunner:
         log: Callable[[str], None] = print,
         warn: Callable[[str], None] | None = None,
         center: tuple[float, float, float] | None = None,
+        attachments: Sequence[Attachment] = (),
     ) -> None:
         """Set up both players; nothing is sent before :meth:`run`.
 
         ``log`` gets the event log line by line; ``warn`` (default ``log``) what must be seen even when the
-        log is quiet: warnings and errors, the vehicles' STATUSTEXTs of WARNING and worse.
+        log is quiet: warnings and errors, the vehicles' STATUSTEXTs of WARNING and worse. ``attachments``
+        ride along on the links (:class:`Attachment`: a .tlog writer, a ground-station router).
         """
         self.s = scenario
         self.lockstep = lockstep
@@ -206,6 +225,7 @@ class GameRunner:
         self._stream: dict[str, FloatArray] = {}
         self._stream_sent_s = 0.0
         self.spin_s = LOCKSTEP_SPIN_S
+        self._begun = False  # lockstep: the advance of the coming period has been asked for already
         self._restore: list[tuple[_Agent, str, float]] = []
         self._refs: dict[str, FloatArray] = {}  # position_velocity form: each player's reference
         self._trims: dict[str, float] = {}  # speed trim gains
@@ -220,6 +240,12 @@ class GameRunner:
             agent.link.keepalive = None if lockstep else self._keepalive
             self.supervisor.watch(agent.role, agent.link)
             self._sel.register(agent.link.fileno(), selectors.EVENT_READ)
+        self.attachments = list(attachments)
+        for att in self.attachments:
+            fd = att.fileno()
+            if fd is not None:
+                self._sel.register(fd, selectors.EVENT_READ)
+        self._in_game = False  # inside the cross-feedback loop: attachments flush after each tick only
 
     # ----------------------------------------------------------------- events
     def _event(self, text: str, level: Level = "info") -> None:
@@ -245,8 +271,15 @@ class GameRunner:
             self._sel.select(timeout_s)
         self.d.link.pump(until_position=until_position)
         self.a.link.pump(until_position=until_position)
+        for att in self.attachments:
+            att.poll()
 
-    def _lockstep_step(self, fresh_states: bool) -> None:
+    def _flush_attachments(self) -> None:
+        for att in self.attachments:
+            att.flush()
+
+    def _lockstep_begin(self) -> float:
+        """Ask both vehicles for the next period (with the position targets sent since); returns when."""
         driver = self.driver
         assert driver is not None
         while driver.in_flight:  # the previous interval must be whole before time moves on
@@ -254,6 +287,15 @@ class GameRunner:
                 self._wait_any(0.005)
         self.stats.lockstep_repeats = driver.repeats
         driver.begin(self._dt_ms)
+        self._begun = True
+        return time.monotonic()
+
+    def _lockstep_step(self, fresh_states: bool) -> None:
+        driver = self.driver
+        assert driver is not None
+        if not self._begun:
+            self._lockstep_begin()
+        self._begun = False
         links = (self.d.link, self.a.link)
         targets = [driver.pending_target_ms(lk) or 0 for lk in links]
 
@@ -313,6 +355,8 @@ class GameRunner:
 
     def _service(self, *, force_stream: bool = False) -> None:
         """Keep what must keep flowing: stream setpoints, GCS heartbeats (1 Hz) and TIMESYNC requests."""
+        if not self._in_game:
+            self._flush_attachments()
         now = time.monotonic()
         if self._stream and (force_stream or now - self._stream_sent_s >= self.s.dt_s):
             for role, pos in self._stream.items():
@@ -478,22 +522,17 @@ class GameRunner:
 
     # ----------------------------------------------------------------- start procedure
     def start_points(self) -> tuple[FloatArray, FloatArray]:
-        """Game-frame start points from z0 and R (defender at azimuth 0)."""
-        s = self.s
-        d0 = s.R_m * np.array([math.cos(s.phi0_rad), 0.0, math.sin(s.phi0_rad)])
-        a0 = s.r0_m * np.array([math.cos(s.psi0_rad), math.sin(s.psi0_rad), 0.0])
-        if self.a.is_air:
-            a0[2] = s.intruder_altitude_m
-        return d0, a0
+        """Game-frame start points from z0 and R (defender at azimuth 0; the scenario's)."""
+        return self.s.start_points_g_m()
 
     def _approach_point(self, d0: FloatArray, a0: FloatArray) -> FloatArray | None:
-        """Where a ground intruder lines up: ``approach_m`` behind its start point, against its first move.
+        """Where a ground intruder lines up (profiles with ``line_up``): ``approach_m`` behind its start point.
 
-        The first move is what the intruder's strategy decides at the start configuration (asked of a
-        fresh instance, so the game's strategy keeps no trace of it). None: no approach (air intruder, or
-        ``[intruder] approach_m = 0``).
+        Behind along its first move: what the intruder's strategy decides at the start configuration (asked
+        of a fresh instance, so the game's strategy keeps no trace of it). None: no approach (air intruder,
+        a profile without ``line_up``, or ``[intruder] approach_m = 0``).
         """
-        if self.a.is_air or self.s.approach_m <= 0:
+        if self.a.is_air or self.s.approach_m <= 0 or not self.a.p.line_up:
             return None
         probe = make_strategy("intruder", self.s.intruder_strategy, self.params)
         cmd = probe.decide(Observation(0.0, d0, np.array([a0[0], a0[1], 0.0])))
@@ -707,14 +746,21 @@ class GameRunner:
     # ----------------------------------------------------------------- the game
     def play(self) -> tuple[TerminalRecord, TerminalRecord | None]:
         """The cross-feedback loop until the terminal event; returns it and the defender's base record."""
+        self._in_game = True
+        try:
+            return self._play()
+        finally:
+            self._in_game = False
+            self._flush_attachments()
+
+    def _play(self) -> tuple[TerminalRecord, TerminalRecord | None]:
         s = self.s
         R = s.R_m
         self._event("game start")
         t0 = self.sim_time_s  # the game clock starts here, on the vehicles' time
         self.rec.scene(R_m=R, fence_radius_m=s.fence_radius, fence_altitude_m=s.fence_altitude)
         self.stats.wall_start_s = time.monotonic()
-        prev: tuple[float, FloatArray, FloatArray] | None = None
-        base_record: TerminalRecord | None = None
+        detector = TerminalDetector(s)
         while True:
             self.step(fresh_states=True)
             dl, al = self.d.link.local, self.a.link.local
@@ -722,36 +768,22 @@ class GameRunner:
             t = self.sim_time_s - t0
             pd = self.pos_g(self.d)
             pa = self.pos_g(self.a)
-            pa_ground = np.array([pa[0], pa[1], 0.0])
-            cfg = relative_config(pd, pa_ground)
-            r = cfg.r_m
-            z_d = float(pd[2])
             # --- terminal events (interpolated between ticks for the exact instant)
-            hit: str | None = None
-            if r <= R:
-                hit = "breach"
-            elif z_d <= s.base_tolerance_m and R * abs(cfg.psi_rad) <= s.capture_radius_m:
-                hit = "capture"
-            if base_record is None and z_d <= s.base_tolerance_m:
-                base_record = self._terminal_record(prev, t, pd, pa_ground, "defender_base")
-                self._event(f"defender reached the base at t = {base_record.t_s:.2f} s")
-                if s.terminal == "defender_base" and hit is None:
-                    hit = "defender_base"
-            if hit is None and t >= s.max_game_time_s:
-                hit = "timeout"
-            if hit is not None:
-                rec = (
-                    base_record
-                    if hit == "defender_base" and base_record is not None
-                    else self._terminal_record(prev, t, pd, pa_ground, hit)
-                )
+            verdict = detector.check(t, pd, np.array([pa[0], pa[1], 0.0]))
+            if verdict.base_reached is not None:
+                self._event(f"defender reached the base at t = {verdict.base_reached.t_s:.2f} s")
+            rec = verdict.terminal
+            if rec is not None:
                 self.stats.wall_end_s = time.monotonic()
                 self.stats.t_game_s = t
+                hit = rec.event
                 winner = winner_of(hit)
                 self._event(f"terminal event: {hit} at t = {rec.t_s:.2f} s ({winner or 'no'} winner)")
-                return rec, base_record
+                return rec, detector.base_record
             # --- decide and command (on the newest states there are: a stale one is the degraded case)
             t_sent, dcmd, acmd, d_pos, a_pos = self.decide_and_send(t, pd, pa)
+            if self.lockstep:  # the targets leave with the next period's advance: ask for it now
+                t_sent = self._lockstep_begin()
             newer = max(dl.rx_mono_s, al.rx_mono_s)
             self.stats.ticks += 1
             self.stats.latency_us.append((t_sent - newer) * 1e6)
@@ -777,7 +809,7 @@ class GameRunner:
                     intruder_mode=self.a.link.mode_name,
                 )
             )
-            prev = (t, pd, pa_ground)
+            self._flush_attachments()  # the tick's setpoints are out: now the .tlog / ground station
             self.stats.t_game_s = t
 
     def _state_age_s(self, agent: _Agent) -> float:
@@ -882,29 +914,6 @@ class GameRunner:
         self._trims[agent.role] = g
         return g
 
-    def _terminal_record(
-        self,
-        prev: tuple[float, FloatArray, FloatArray] | None,
-        t: float,
-        pd: FloatArray,
-        pa: FloatArray,
-        event: str,
-    ) -> TerminalRecord:
-        """Both positions at the event, linearly interpolated to the crossing inside the last tick."""
-        frac = 1.0
-        if prev is not None and event in ("breach", "defender_base"):
-            tp, pdp, pap = prev
-            if event == "breach":
-                before, after = math.hypot(*pap[:2]) - self.s.R_m, math.hypot(*pa[:2]) - self.s.R_m
-            else:
-                before, after = pdp[2] - self.s.base_tolerance_m, pd[2] - self.s.base_tolerance_m
-            if before > 0 >= after and before != after:
-                frac = before / (before - after)
-            pd = pdp + frac * (pd - pdp)
-            pa = pap + frac * (pa - pap)
-            t = tp + frac * (t - tp)
-        return TerminalRecord(event, t, pd, pa)
-
     # ----------------------------------------------------------------- the end
     def hold(self, agents: list[_Agent]) -> None:
         """Put vehicles into their hold mode, healthiest link first (best effort: errors are logged)."""
@@ -967,6 +976,7 @@ class GameRunner:
             with contextlib.suppress(KeyboardInterrupt):
                 self.hold(hold)
                 self.restore_params()
+                self._flush_attachments()
         result = GameResult(
             R=self.s.R_m,
             terminal_event="aborted",
@@ -978,7 +988,7 @@ class GameRunner:
             links={agent.role: self._link_summary(agent.link) for agent in self.agents},
         )
         if terminal is not None:
-            self._outcome(result, *terminal)
+            apply_outcome(result, self.s, *terminal)
         if failure is not None:  # interrupted / link lost / aborted: keep the reason
             result.terminal_event, result.error = failure
         return result
@@ -999,64 +1009,3 @@ class GameRunner:
             timesync_rtt_ms=None if rtt is None else rtt * 1e3,
             clock_rate=link.clock_sync.rate() if link.clock_sync.ready else None,
         )
-
-    def _outcome(self, result: GameResult, terminal: TerminalRecord, base: TerminalRecord | None) -> None:
-        """Winner, instant, final positions and the metrics l_d / l_s of a game that reached its end."""
-        R = self.s.R_m
-        event = terminal.event
-        result.terminal_event = event
-        result.winner = winner = winner_of(event)
-        result.t_final_s = terminal.t_s
-        result.defender_final_g_m, result.intruder_final_g_m = terminal_positions(terminal)
-        if event == "breach":
-            result.l_d_over_R = l_d_over_R(terminal.defender_pos_g_m, terminal.intruder_pos_g_m)
-        if winner == "defender":
-            at = (
-                base
-                if self.s.l_s_event == "defender_base"
-                else terminal
-                if self.s.l_s_event == event
-                else None
-            )
-            if at is not None:
-                result.l_s_over_R = l_s_over_R(at.defender_pos_g_m, at.intruder_pos_g_m, R)
-        if base is not None:
-            d, a = terminal_positions(base)
-            result.defender_base = BaseRecord(base.t_s, d, a)
-
-
-def first_order_game(s: Scenario, *, record: bool = False) -> PointGameResult:
-    """The scenario's game as point particles under perfect control, with the scenario's strategies."""
-    cfg = PointGameConfig(
-        R=s.R_m,
-        psi0=s.psi0_rad,
-        phi0=s.phi0_rad,
-        r0=s.r0_m,
-        v_D=s.defender_speed_mps,
-        v_A=s.intruder_speed_mps,
-        nu=s.nu,
-        dt_s=min(s.dt_s, 0.05),
-        end_on_defender_base=s.terminal == "defender_base",
-        l_s_event=s.l_s_event,
-    )
-    params = GameParams(
-        R=s.R_m,
-        nu=s.nu,
-        dl=cfg.v_D * cfg.dt_s,
-        dl_prime=cfg.v_A * cfg.dt_s,
-        v_D=cfg.v_D,
-        v_A=cfg.v_A,
-        defender_step="arc",
-    )
-    return play_point_game(
-        cfg,
-        make_strategy("defender", s.defender_strategy, params),
-        make_strategy("intruder", s.intruder_strategy, params),
-        record=record,
-    )
-
-
-def first_order_reference(s: Scenario) -> FirstOrder:
-    """The same game as point particles under perfect control (the theory the run is compared with)."""
-    res = first_order_game(s)
-    return FirstOrder(res.winner, res.terminal_event, res.t_final_s, res.l_d_over_R, res.l_s_over_R)
