@@ -23,6 +23,14 @@ from perimeter_mav.runner.processes import start_sim as launch_sim
 
 REPO = Path(__file__).resolve().parents[1]
 
+# Ctrl-C tests send SIGINT to a command they started and expect it to stop cleanly. A process started with
+# SIGINT ignored -- a background job of a non-interactive shell (`pytest &`, `nohup`) -- passes SIG_IGN on
+# to every child, and a Python child then keeps ignoring SIGINT, as POSIX intends for background jobs:
+# the command plays on to its end and the test fails (issue 11, item 8: that is where the interrupt went).
+# A handler (not SIG_IGN) here is reset to the default by exec, so the children start as from a terminal.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 
 def free_udp_port() -> int:
     """A UDP port on 127.0.0.1 that was free a moment ago."""
