@@ -415,8 +415,11 @@ def _start_from_motion(
     pa: FloatArray,
     own: tuple[tuple[NDArray[np.int64], FloatArray], tuple[NDArray[np.int64], FloatArray]],
     s: Scenario,
-) -> float | None:
+) -> tuple[float, float] | None:
     """When the players started to move off their start points (defender boot ms), or None.
+
+    Returns ``(onset_ms, uncertainty_ms)``: the uncertainty is the width of the sample interval the onset
+    was placed in (the log cannot say where inside it the vehicle began to move).
 
     The game started about the last instant at which both were at their start points and slow (the
     runner starts the game below 0.2 m/s; a rover may still be creeping in at 0.19 m/s). Then, on each
@@ -456,8 +459,10 @@ def _start_from_motion(
             onset = tvf[i0 + 1] - (sp[i0 + 1] - sp[i0]) / slope
         if not lo <= onset <= hi:  # no steady rise (a step between two samples): the middle errs least
             onset = 0.5 * (lo + hi)
-        onsets.append(onset)
-    return min(onsets) if onsets else float(t_k)
+        onsets.append((onset, hi - lo))
+    if not onsets:
+        return float(t_k), 0.0
+    return min(onsets)
 
 
 def _speed_at(tv: NDArray[np.int64], sp: FloatArray, t: float) -> float:
@@ -508,6 +513,7 @@ def replay_tlog(
     d0, _ = s.start_points_g_m()
     dt_ms = round(s.dt_s * 1000.0)
     first_setpoint_index: int | None = None
+    start_spread_ms = 0.0  # how far off the start may be (found from the motion: its sample interval)
     if start_s is not None:
         t0_ms, start_how = round(start_s * 1000.0), "given (--start-s)"
     else:
@@ -521,13 +527,14 @@ def replay_tlog(
                 (d.t_ms, np.linalg.norm(d.vel_g_mps, axis=1)),
                 (a.t_ms - c_ms, np.linalg.norm(a.vel_g_mps, axis=1)),
             )
-            onset = _start_from_motion(t_all, pd, pa, own, s)
-            if onset is None:
+            found = _start_from_motion(t_all, pd, pa, own, s)
+            if found is None:
                 raise ReplayError(
                     "the vehicles were never still at the scenario's start points together ("
                     + _closest_to_start(pd, pa, s)
                     + "): another scenario, or give --start-s (the defender's boot time of the start)"
                 )
+            onset, start_spread_ms = found
             # the runner's game clock starts one loop period before its first command moves anything
             t0_ms = round(onset) - dt_ms
             start_how = (
@@ -638,6 +645,7 @@ def replay_tlog(
         "clock_offset_uncertainty_ms": c_spread_ms,
         "start_boot_s": t0_ms / 1000.0,
         "start_from": start_how,
+        "start_uncertainty_ms": start_spread_ms,
         "first_game_setpoint_message": first_setpoint_index,
         "samples": {"defender": int(d.t_ms.shape[0]), "intruder": int(a.t_ms.shape[0])},
         "sample_interval_ms_median": {

@@ -205,7 +205,9 @@ def check_replay_against_live(r: dict, live: dict, *, start_found: bool) -> None
     at most (v_D + v_A) (skew + u), so l_d / R by that over R, plus 5 mm / R of interpolation between samples
     (the chord of 0.2 m of arc on R = 3 m is 1.7 mm). The final instant: the runner stamps a state with its
     loop's time, which runs ahead of the state by its age (at most ``setpoint_age_ms_max``); a start found
-    from the motion is good to one loop period.
+    from the motion is good to one loop period (the runner's first command goes out one period into the
+    game) and the width of the log's sample interval the onset was placed in (``start_uncertainty_ms``:
+    MAVProxy logs at its 4 Hz default, 250 ms, until it asks for 5 Hz).
     """
     s = live["scenario"]
     v = s["defender_speed_mps"] + s["intruder_speed_mps"]
@@ -214,7 +216,7 @@ def check_replay_against_live(r: dict, live: dict, *, start_found: bool) -> None
     u = r["replay"]["clock_offset_uncertainty_ms"] / 1000.0
     assert r["winner"] == live["winner"] and r["terminal_event"] == live["terminal_event"]
     assert abs(r["l_d_over_R"] - live["l_d_over_R"]) <= v * (skew + u) / live["R"] + 0.005 / live["R"]
-    dt = (1.0 / s["loop_rate_hz"]) if start_found else 0.0
+    dt = (1.0 / s["loop_rate_hz"] + r["replay"]["start_uncertainty_ms"] / 1000.0) if start_found else 0.0
     assert abs(r["t_final_s"] - live["t_final_s"]) <= age + u + dt + 0.01
     assert r["first_order"] == live["first_order"]
 
