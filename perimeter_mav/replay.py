@@ -24,7 +24,7 @@ breaching point are computed by the same recorder code as live). Step by step:
 5. **Game start.** The project's own log: the runner's first game setpoint to the defender (the first one
    after the last that held it at its start point); the decision before it was taken on the defender's
    latest position, one loop period into the game. Another log: the moment both were last still at their
-   start points (within ``start_tolerance_m``, both slower than 0.2 m/s, the runner's own criterion), moved
+   start points (within ``start_tolerance_m``, both slower than 0.4 m/s, twice the runner's criterion: a log's samples rarely catch the instant it was met), moved
    forward to the onset of the first one's speed rise (extrapolated between samples), less one loop period
    (the runner's game clock starts one period before its first command). Or ``--start-s`` (the
    defender's boot time of the start).

@@ -6,7 +6,7 @@
 mavlink-router and MAVProxy's ``--out`` do: by ``target_system`` (read from the frame without decoding it,
 :mod:`.wire`), to both vehicles when it is broadcast (no target, or 0). So QGroundControl or MAVProxy shows
 both vehicles during a game and a person can take one over; the runner sees the mode change and ends the
-game with ``mode_changed`` (docs/runner.md, "Fly real autopilots").
+game with ``mode_changed`` (docs/runner.md, "One game, step by step": supervision).
 
 The ground station shares the game's links, so some of its traffic would change what the runner relies
 on; the router keeps that out and counts it (:attr:`GcsRouter.dropped`):
