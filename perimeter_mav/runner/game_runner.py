@@ -26,6 +26,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import math
+import os
 import selectors
 import statistics
 import time
@@ -73,7 +74,10 @@ from perimeter_mav.telemetry.base import NullRecorder, Recorder
 FloatArray = NDArray[np.float64]
 
 
-LOCKSTEP_SPIN_S = 0.002  # lockstep: busy-poll this long for the fresh states before blocking in select
+# lockstep: busy-poll this long for the fresh states before blocking in select -- only where there are cores
+# to spare: with fewer than four, the runner's spin takes the core a vehicle needs to compute those states
+# (2 cores: runner CPU 2.8-3.3 ms per tick spinning, 1.45 ms not; the game 14-15x real time against 18-19x)
+LOCKSTEP_SPIN_S = 0.002 if (os.cpu_count() or 1) >= 4 else 0.0
 RADIAL_GAIN_PER_S = 1.0  # velocity mode: m/s of correction per metre off the hemisphere / flight level
 HEARTBEAT_HZ = 5.0  # asked of each vehicle (best effort): a disarm or mode change is seen within 0.2 s
 PROGRESS_EVERY_S = 5.0  # readiness wait: a progress line this often
