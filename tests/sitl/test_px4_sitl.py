@@ -48,7 +48,9 @@ def test_demo_scenario_on_px4_sih(px4_build, sitl_procs):
     assert result["terminal_event"] == fo["terminal_event"] == "breach"
     assert result["t_final_s"] - fo["t_final_s"] <= 3.0, (result["t_final_s"], fo["t_final_s"])
     texts = [e["text"] for e in result["events"]]
-    assert any("waiting for the autopilot to be ready" in t for t in texts)  # it met a booting PX4
+    # it waited for each PX4's own pre-arm verdict before arming (a booting PX4 keeps it waiting, with
+    # "waiting for the autopilot to be ready" events; one that booted before the runner came does not)
+    assert all(any(t.startswith(f"{role}: ready;") for t in texts) for role in ("defender", "intruder"))
     sim = run_sim_game(s, lockstep=True, autopilot="px4", log=lambda _m: None)
     assert sim.error is None, sim.error
     assert abs(result["l_d_over_R"] - sim.l_d_over_R) <= 0.08, (result["l_d_over_R"], sim.l_d_over_R)
