@@ -7,26 +7,14 @@ l_d / R within 0.08 of what perimeter-sim's PX4 flavour gives for the same scena
 
 from __future__ import annotations
 
-import json
-import os
-import signal
-import subprocess
-import sys
-import time
-from importlib.resources import files
-from pathlib import Path
-
 import pytest
 
-from perimeter_mav.link import VehicleLink
-from perimeter_mav.mavwire import mavlink2 as M
 from perimeter_mav.runner.demo import play_on_links, run_sim_game, start_homes
 from perimeter_mav.runner.sitl import free_px4_instance, start_px4
 from perimeter_mav.scenario import load_scenario
+from tests.sitl.takeover import DEMO, pilot_takes_over
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
-REPO = Path(__file__).resolve().parents[2]
-DEMO = str(files("mission") / "demo.toml")
 
 
 def _start_pair(build, procs):
@@ -59,38 +47,8 @@ def test_demo_scenario_on_px4_sih(px4_build, sitl_procs):
 @pytest.mark.parametrize(("action", "event"), [("disarm", "vehicle_disarmed"), ("rtl", "mode_changed")])
 def test_pilot_disarm_or_rtl_on_the_gcs_link_ends_the_game(px4_build, sitl_procs, tmp_path, action, event):
     _, d, a = _start_pair(px4_build, sitl_procs)
-    out = tmp_path / "r.json"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "perimeter_mav.cli", "play", DEMO, "--defender", d.url, "--intruder", a.url,
-         "--json", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=REPO,
-        start_new_session=True,
-    )  # fmt: skip
-    pilot = VehicleLink(d.second_endpoint, name="pilot", source_system=254)  # PX4's GCS link (18570 + N)
-    try:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            if "game start" in line:
-                break
-        time.sleep(1.0)
-        pilot.connect(10.0)
-        if action == "disarm":
-            pilot.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (0, 21196))  # forced, in flight
-        else:
-            pilot.send_set_mode("AUTO.RTL")
-        t_sent = time.monotonic()
-        proc.wait(60)
-        reaction_wall_s = time.monotonic() - t_sent
-    finally:
-        pilot.close()
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    assert proc.returncode == 1
-    result = json.loads(out.read_text())
+    (rc, result), reaction_wall_s = pilot_takes_over(d, a, tmp_path / "r.json", action, "AUTO.RTL")
+    assert rc == 1  # the pilot was on PX4's GCS link (18570 + N)
     assert result["terminal_event"] == event, result.get("error")
     assert result["error"].startswith("defender:")
     if action == "rtl":
