@@ -307,19 +307,15 @@ class VehicleLink:
         self.mav.seq = (self.mav.seq + 1) % 256
         self.counters.tx_messages += 1
         if self.taps:
-            now = time.time()
-            for tap in self.taps:
-                tap("tx", buf, now)
+            self._tap("tx", buf)
         if defer:
             self._outbox.append(buf)
             return self.clock()
-        if self._outbox:
-            queued = b"".join(self._outbox)
-            self._outbox.clear()
-            if len(queued) + len(buf) <= MAX_DATAGRAM_BYTES:
-                buf = queued + buf
-            else:
-                self.transport.send(queued)
+        queued = self._take_outbox()
+        if queued and len(queued) + len(buf) <= MAX_DATAGRAM_BYTES:
+            buf = queued + buf
+        elif queued:
+            self.transport.send(queued)
         self.transport.send(buf)
         return self.clock()
 
@@ -327,16 +323,25 @@ class VehicleLink:
         """Send a frame someone else encoded (a ground station's, through a router) as it is; taps see it."""
         self.transport.send(frame)
         if self.taps:
-            now = time.time()
-            for tap in self.taps:
-                tap("tx", frame, now)
+            self._tap("tx", frame)
+
+    def _tap(self, direction: str, data: bytes) -> None:
+        """Hand ``data`` to every tap (a .tlog writer), stamped with the wall clock now."""
+        now = time.time()
+        for tap in self.taps:
+            tap(direction, data, now)
 
     def flush(self) -> None:
         """Send the deferred frames now (nothing if there are none)."""
-        if self._outbox:
-            queued = b"".join(self._outbox)
-            self._outbox.clear()
+        queued = self._take_outbox()
+        if queued:
             self.transport.send(queued)
+
+    def _take_outbox(self) -> bytes:
+        """The deferred frames, in order, as one buffer (empty if none); the outbox is empty after."""
+        queued = b"".join(self._outbox)
+        self._outbox.clear()
+        return queued
 
     def pump(self, *, until_position: bool = False) -> int:
         """Read and decode everything that is ready; returns the number of messages handled.
@@ -353,9 +358,7 @@ class VehicleLink:
         while self._pending:
             chunk = self._pending.popleft()
             if self.taps:
-                now = time.time()
-                for tap in self.taps:
-                    tap("rx", chunk, now)
+                self._tap("rx", chunk)
             seq_before = self._local_seq
             try:
                 msgs = self.mav.parse_buffer(chunk) or []
