@@ -103,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                     "seed": seed,
                     "completed": good,
                     "terminal_event": res["terminal_event"],
+                    "winner": res["winner"],
                     "error": res.get("error"),
                 }
             )
@@ -114,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
             "seeds": seeds,
             "completed": ok,
             "completed_share": ok / seeds,
+            "not_completed": [d for d in details if not d["completed"]],
         }
     else:
         seeds, loss = args.seeds or 5, 0.05 if args.loss is None else args.loss

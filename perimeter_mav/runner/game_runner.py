@@ -353,8 +353,12 @@ class GameRunner:
         else:
             self._realtime_step()
         self._service(force_stream=True)
-        for agent in self.agents:
-            agent.link.check_alive()
+        if not self.lockstep:
+            # A lockstep vehicle speaks only when asked: its silence while the runner waits on something else
+            # (a command's retry after a lost ACK) is the runner's, not a lost link; an advance it leaves
+            # unanswered is the driver's timeout (lockstep.TIMEOUT_S).
+            for agent in self.agents:
+                agent.link.check_alive()
         self.supervisor.check()
 
     def _service(self, *, force_stream: bool = False) -> None:
