@@ -4,8 +4,8 @@
     perimeter-mav bench faults lockstep [--seeds 5] [--loss 0.05] [--json]
 
 realtime: the R = 3 m game on two realtime perimeter-sim vehicles, each behind the fault-injecting proxy
-(``perimeter_mav.link.faultproxy``) with ``--loss`` both ways and its own seed; reports the share of games that completed with the first-order
-winner. lockstep: the same game in lockstep without loss, then once per seed with ``--loss`` (plus 2 %
+(``perimeter_mav.link.faultproxy``) with ``--loss`` both ways and its own seed; reports the share of games that completed (reached a terminal event,
+no error) and how many ended with the first-order winner. lockstep: the same game in lockstep without loss, then once per seed with ``--loss`` (plus 2 %
 duplication and reordering); reports how many lossy games gave exactly the clean result.
 """
 
@@ -23,6 +23,7 @@ from perimeter_mav.runner.processes import sim_pair
 from perimeter_mav.scenario import from_mapping
 
 SMALL = {"game": {"R_m": 3.0, "r0_over_R": 2.0}, "defender": {"takeoff_altitude_m": 2.0}}
+TERMINAL = ("breach", "capture", "defender_base", "timeout")  # the game reached its end
 OUTCOME = ("winner", "terminal_event", "t_final_s", "l_d_over_R", "defender_final_g_m", "intruder_final_g_m")
 
 
@@ -86,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     if args.mode == "realtime":
         seeds, loss = args.seeds or 20, 0.2 if args.loss is None else args.loss
-        ok = 0
+        ok = same = 0
         details = []
         for seed in range(seeds):
             f = ["--loss", f"{loss}"]
@@ -96,12 +97,15 @@ def main(argv: list[str] | None = None) -> int:
                 lockstep=False,
                 speedup=args.speedup,
             )
-            good = res.get("error") is None and res["winner"] == res["first_order"]["winner"]
-            ok += good
+            done = res.get("error") is None and res["terminal_event"] in TERMINAL
+            good = done and res["winner"] == res["first_order"]["winner"]
+            ok += done
+            same += good
             details.append(
                 {
                     "seed": seed,
-                    "completed": good,
+                    "completed": done,
+                    "first_order_winner": good,
                     "terminal_event": res["terminal_event"],
                     "winner": res["winner"],
                     "error": res.get("error"),
@@ -115,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
             "seeds": seeds,
             "completed": ok,
             "completed_share": ok / seeds,
-            "not_completed": [d for d in details if not d["completed"]],
+            "first_order_winner": same,
+            "other_outcomes": [d for d in details if not d["first_order_winner"]],
         }
     else:
         seeds, loss = args.seeds or 5, 0.05 if args.loss is None else args.loss
