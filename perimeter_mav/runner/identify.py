@@ -372,7 +372,9 @@ class IdentifyRunner:
                     ref = self._pos() + off * (LEASH_M / dist)
                 self._stream = (ref.copy(), u)
             self._send_stream()
-            t_cmd.append(self.vehicle_now_s())
+            # the vehicle's clock as TIMESYNC estimates it; a new estimate may step it back by a few ms, and
+            # a command cannot have been sent before the one sent ahead of it
+            t_cmd.append(max(self.vehicle_now_s(), t_cmd[-1]) if t_cmd else self.vehicle_now_s())
             cmds.append(u)
             segs.append(i)
             self.step()

@@ -69,7 +69,7 @@ class Listener:
 
 
 @pytest.mark.skipif(MAVPROXY is None, reason="mavproxy not installed")
-@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+@pytest.mark.parametrize("autopilot", ["ardupilot", pytest.param("px4", marks=pytest.mark.extended)])
 def test_mavproxy_arm_takeoff_goto(start_sim, tmp_path, autopilot):
     lis = Listener()
     sp = start_sim("--autopilot", autopilot, "--speedup", "3", "--out", f"127.0.0.1:{lis.port}")

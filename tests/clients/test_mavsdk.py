@@ -65,7 +65,7 @@ async def _fly(listen_port: int, target_ned: tuple[float, float, float]) -> dict
     return result
 
 
-@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+@pytest.mark.parametrize("autopilot", ["px4", pytest.param("ardupilot", marks=pytest.mark.extended)])
 def test_mavsdk_arm_takeoff_offboard_land(start_sim, autopilot):
     listen = free_udp_port()
     start_sim("--autopilot", autopilot, "--speedup", "2", "--out", f"127.0.0.1:{listen}")

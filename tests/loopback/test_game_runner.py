@@ -87,6 +87,7 @@ def test_game_px4_flavour_lockstep():
     assert any("OFFBOARD" in e["text"] for e in result["events"])
 
 
+@pytest.mark.extended  # the reset and lossy-link tests compare lockstep games bit for bit too
 def test_lockstep_games_are_deterministic():
     scenario = from_mapping(SMALL)
     a = run_sim_game(scenario, lockstep=True, log=lambda _m: None).to_json()

@@ -119,6 +119,7 @@ def test_recording_holds_the_game(game: tuple[str, dict[str, Any], TeeRecorder])
     assert stats["ticks"] == n and stats["tick_cost_us_median"] < 1000.0
 
 
+@pytest.mark.extended  # 40 s of software rendering; `view --web` itself is in test_rerun_serve
 @pytest.mark.skipif(
     find_chromium() is None, reason="chromium is not installed (Debian: apt-get install -y chromium)"
 )

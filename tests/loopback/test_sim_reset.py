@@ -27,7 +27,11 @@ def _run(seed: int, pool: SimPool | None, **kw):
 
 @pytest.mark.parametrize(
     "kw",
-    [{}, {"wind": "steady=1,0.5,0;turb=light"}, {"fdm": "jsbsim"}],
+    [
+        {},
+        pytest.param({"wind": "steady=1,0.5,0;turb=light"}, marks=pytest.mark.extended),
+        pytest.param({"fdm": "jsbsim"}, marks=pytest.mark.extended),
+    ],
     ids=["native", "wind", "jsbsim"],
 )
 def test_reset_vehicles_give_the_fresh_result_bit_for_bit(kw):
