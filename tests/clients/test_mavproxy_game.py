@@ -244,6 +244,7 @@ def test_replay_of_the_runners_realtime_tlog_is_the_live_game(attached_game, tmp
     assert abs(r["l_d_over_R"] - other["l_d_over_R"]) <= v * u / live["R"] + 0.005 / live["R"]
 
 
+@pytest.mark.extended  # the router's routing is in tests/loopback/test_router.py over raw sockets
 def test_mavproxy_behind_gcs_sees_both_vehicles_and_takes_one_over(tmp_path):
     """``play --gcs``: MAVProxy listening on a ground-station port shows both systems; a person's ``mode
     LOITER`` for system 1 reaches the defender only, and the runner ends the game with ``mode_changed``."""

@@ -137,6 +137,7 @@ def test_sweep_on_a_cluster_survives_a_killed_worker(tmp_path: Path, cluster: An
         assert remote[k] == local[k], k
 
 
+@pytest.mark.extended  # 10 s of the client's connect timeout
 def test_unreachable_scheduler_is_a_clear_error(tmp_path: Path) -> None:
     port = _free_tcp_port()
     store = ResultStore(tmp_path / "out", "scale", "sim")

@@ -39,6 +39,7 @@ def test_scale_sim_one_radius(tmp_path: Path) -> None:
     assert (out / "traj" / "scale_sim_R3_trial0.npz").exists()
 
 
+@pytest.mark.extended  # the predictive C4 test below runs the sim comparison too
 def test_compare_sim_one_configuration(tmp_path: Path) -> None:
     out = tmp_path / "compare"
     store = ResultStore(out, "compare", "sim")

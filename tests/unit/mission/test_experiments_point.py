@@ -175,6 +175,7 @@ def test_parser_flags() -> None:
     )
 
 
+@pytest.mark.extended  # the scale variant and tests/unit/strategy check the zero-lag identity too
 def test_compare_point_with_the_predictive_defender(tmp_path: Path) -> None:
     out = tmp_path / "compare3"
     rc = experiment_main("compare", model="point", trials=None, radii=None, workers=1, out_dir=str(out),
