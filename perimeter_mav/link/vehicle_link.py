@@ -339,6 +339,8 @@ class VehicleLink:
 
     def _take_outbox(self) -> bytes:
         """The deferred frames, in order, as one buffer (empty if none); the outbox is empty after."""
+        if not self._outbox:  # the common case, on every send: no join, no clear
+            return b""
         queued = b"".join(self._outbox)
         self._outbox.clear()
         return queued
