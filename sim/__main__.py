@@ -7,7 +7,9 @@ serves until SIGINT/SIGTERM (exit 0). Bad arguments: one line on stderr, exit 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
 import socket
 import sys
 from collections.abc import Sequence
@@ -304,11 +306,29 @@ def _configure(args: argparse.Namespace) -> VehicleServer:
         raise CliError(f"cannot listen on udp {args.host}:{port}: {exc.strerror or exc}") from exc
 
 
+def _never_preempt_the_driver() -> None:
+    """Lockstep: run as a batch task (Linux SCHED_BATCH, no privilege needed), so that waking up never preempts.
+
+    A lockstep vehicle works only while its driver waits for it. On a machine with fewer cores than
+    processes (2 cores: a runner and two vehicles), the second vehicle woken by the runner's advance used to
+    preempt the runner inside that send, before it had sent the rest of the tick and gone to wait: the
+    decision latency then held a vehicle's whole step (`perimeter-mav bench loop`, docs/sim-mavlink.md).
+    Elsewhere (no SCHED_BATCH) nothing changes.
+    """
+    policy = getattr(os, "SCHED_BATCH", None)
+    if policy is None:
+        return
+    with contextlib.suppress(OSError):  # a policy this kernel refuses: run as before
+        os.sched_setscheduler(0, policy, os.sched_param(0))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one simulated vehicle; returns the process exit code."""
     try:
         args = build_parser().parse_args(argv)
         server = _configure(args)
+        if server.clock.lockstep:
+            _never_preempt_the_driver()
     except CliError as exc:
         print(f"perimeter-sim: error: {exc}", file=sys.stderr)
         return 2

@@ -351,7 +351,11 @@ class VehicleServer:
                 return
             peer.last_setpoint_stamp = stamp or peer.last_setpoint_stamp
         key = None
-        if self.clock.lockstep and msg.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
+        if (
+            self.clock.lockstep
+            and msg.get_type() in ("COMMAND_LONG", "COMMAND_INT")
+            and msg.command not in _CLOCK_COMMANDS  # advances and resets are exactly-once by their own rules
+        ):
             key = _command_key(msg, self.ap.tick_index)
             if getattr(msg, "confirmation", 1) > 0 and key == peer.last_command:
                 # lockstep: a retry of the command just answered, at the same sim instant (its ACK was
@@ -561,6 +565,9 @@ class VehicleServer:
             if self._stop:
                 break
         return clock.wall_delay_s((self.ap.tick_index + 1) * tick_s)
+
+
+_CLOCK_COMMANDS = frozenset((MAV_CMD_LOCKSTEP_ADVANCE, MAV_CMD_LOCKSTEP_RESET))
 
 
 def _command_key(msg: mav.MAVLink_message, tick: int) -> tuple[object, ...]:

@@ -198,25 +198,29 @@ class StreamSchedule:
             self._next_due_s = {
                 k: (math.floor(joined_s / iv + 1e-9) + 1) * iv for k, iv in self.interval_s.items()
             }
+        self._changed()
+
+    def _changed(self) -> None:
+        """After the schedule's entries changed: their order by id, and the earliest due time (a bound)."""
+        self._order = sorted(self._next_due_s)
+        self._earliest_s = min(self._next_due_s.values(), default=math.inf)
 
     def set_interval_us(self, msg_id: MsgId, interval_us: float, now_s: float) -> bool:
         """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, > 0 interval in microseconds."""
         if msg_id not in self.defaults_hz and msg_id not in OPTIONAL_MSGS:
             return False
-        if interval_us < 0:
+        if interval_us < 0 or (interval_us == 0 and msg_id not in self.defaults_hz):
             self.interval_s.pop(msg_id, None)
             self._next_due_s.pop(msg_id, None)
+            self._changed()
             return True
         if interval_us == 0:
-            if msg_id not in self.defaults_hz:
-                self.interval_s.pop(msg_id, None)
-                self._next_due_s.pop(msg_id, None)
-                return True
             interval = 1.0 / self.defaults_hz[msg_id]
         else:
             interval = max(self.tick_s, interval_us * 1e-6)
         self.interval_s[msg_id] = interval
         self._next_due_s[msg_id] = now_s
+        self._changed()
         return True
 
     def set_rate_hz(self, msg_id: MsgId, rate_hz: float, now_s: float) -> None:
@@ -233,17 +237,21 @@ class StreamSchedule:
 
     def due(self, now_s: float) -> list[MsgId]:
         """Messages due at ``now_s`` (sorted by id, deterministic); advances their due times."""
-        out = []
         eps = 1e-9
-        for msg_id in sorted(self._next_due_s):
-            nxt = self._next_due_s[msg_id]
+        if now_s + eps < self._earliest_s:
+            return []  # most ticks: nothing due (the earliest due time is kept, not searched for)
+        out = []
+        next_due = self._next_due_s
+        for msg_id in self._order:
+            nxt = next_due[msg_id]
             if now_s + eps >= nxt:
                 out.append(msg_id)
                 iv = self.interval_s[msg_id]
                 nxt += iv
                 if nxt < now_s - iv:  # fell far behind: do not burst
                     nxt = now_s + iv
-                self._next_due_s[msg_id] = nxt
+                next_due[msg_id] = nxt
+        self._earliest_s = min(next_due.values(), default=math.inf)
         return out
 
 
@@ -543,7 +551,7 @@ class VehicleProtocol:
             (vel, MAX_TARGET_SPEED_MPS),
             (acc, MAX_TARGET_ACCEL_MPS2),
         ):
-            if v is not None and not (np.all(np.isfinite(v)) and float(np.max(np.abs(v))) <= bound):
+            if v is not None and not all(math.isfinite(x) and abs(x) <= bound for x in v.tolist()):
                 self.counters["ignored_target"] += 1
                 return
         if pos is None and vel is None and acc is None:

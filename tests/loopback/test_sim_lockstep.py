@@ -126,3 +126,13 @@ def test_two_vehicles_advance_together(start_sim, lockstep_link):
             for link in (a, b)
         ]
         assert [ack.result_param2 for ack in acks] == [50 * step, 50 * step]
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "SCHED_BATCH"), reason="SCHED_BATCH is Linux-only")
+def test_lockstep_vehicle_runs_as_a_batch_task_and_a_realtime_one_does_not(start_sim):
+    import os
+
+    lockstep = start_sim("--vehicle", "rover", "--lockstep")
+    realtime = start_sim("--vehicle", "rover")
+    assert os.sched_getscheduler(lockstep.proc.pid) == os.SCHED_BATCH
+    assert os.sched_getscheduler(realtime.proc.pid) == os.SCHED_OTHER
