@@ -71,9 +71,14 @@ def test_lockstep_over_a_lossy_link_gives_the_same_result_bit_for_bit(fault_prox
     assert sum(c["down"]["dropped"] for c in counters) > 10, counters
     assert sum(c["up"]["dropped"] for c in counters) > 10, counters
     assert lossy["loop"]["lockstep_repeats"] > 10
+
+
+@pytest.mark.extended
+def test_lockstep_losses_on_the_start_commands_are_not_a_lost_link(fault_proxy):
     # seeds of `bench faults lockstep` whose losses fall on the intruder's start commands: its link retries
     # in wall time while neither vehicle is asked to advance, so the defender says nothing for 2 s -- the
     # runner's own wait, which was taken for a lost defender link ("vehicle silent for 2.1 s")
+    clean, _ = _game(fault_proxy, (), (), lockstep=True)
     bench = ("--loss", "0.05", "--dup", "0.02", "--reorder", "0.02")
     again, _ = _game(fault_proxy, (*bench, "--seed", "6"), (*bench, "--seed", "7"), lockstep=True)
     assert again.get("error") is None, again.get("error")
