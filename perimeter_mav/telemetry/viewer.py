@@ -103,16 +103,33 @@ class RerunProcess:
             os.killpg(self.proc.pid, signal.SIGKILL)
         with contextlib.suppress(subprocess.TimeoutExpired):
             self.proc.wait(timeout_s)
+        if self.proc.stdin is not None:  # the watchdog's pipe (it has ended the viewer by now)
+            with contextlib.suppress(OSError):
+                self.proc.stdin.close()
 
 
 def start_rerun(args: Sequence[str], *, quiet: bool = True) -> subprocess.Popen[bytes]:
-    """Start ``python -m rerun_cli ARGS`` in a new session (its own process group)."""
+    """Start ``python -m rerun_cli ARGS`` under a watchdog, each in a new session (own process group).
+
+    The watchdog (:mod:`perimeter_mav.runner.watchdog`) holds the only other end of a pipe this process
+    keeps: when this process ends, however it ends (``kill -9`` included), the viewer ends with it instead
+    of serving on as an orphan. The returned process is the watchdog; it exits with the viewer's code.
+    """
     env = dict(os.environ)
     env.setdefault("RERUN_ANALYTICS", "0")
     out = subprocess.DEVNULL if quiet else None
     return subprocess.Popen(
-        [sys.executable, "-m", "rerun_cli", *args],
-        stdin=subprocess.DEVNULL,
+        [
+            sys.executable,
+            "-m",
+            "perimeter_mav.runner.watchdog",
+            "--",
+            sys.executable,
+            "-m",
+            "rerun_cli",
+            *args,
+        ],
+        stdin=subprocess.PIPE,
         stdout=out,
         stderr=out,
         start_new_session=True,

@@ -118,7 +118,8 @@ def test_connect_streams_to_a_running_viewer(tmp_path: Path) -> None:
     assert _group_gone(proxy.pid)
 
 
-def test_view_web_prints_the_url_and_stops_on_ctrl_c(tmp_path: Path) -> None:
+def _start_view_web(tmp_path: Path) -> tuple[subprocess.Popen[str], str]:
+    """``view FILE --web`` in a process group of its own; returns it and the URL it printed."""
     path = str(tmp_path / "view.rrd")
     rec = make_recorder(rrd_path=path, rerun=None, rerun_url=None)
     _feed(rec, 5)
@@ -128,30 +129,56 @@ def test_view_web_prints_the_url_and_stops_on_ctrl_c(tmp_path: Path) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-c", code, path], stdout=subprocess.PIPE, text=True, env=env, start_new_session=True
     )
+    sel = selectors.DefaultSelector()
+    assert proc.stdout is not None
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    line = ""
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and "http://" not in line:
+        if sel.select(0.5):
+            line = proc.stdout.readline()
+            if not line:
+                break
+    sel.close()
+    assert line.startswith("web viewer: http://127.0.0.1:"), line
+    return proc, line.split()[2]
+
+
+def _end(proc: subprocess.Popen[str]) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(10)
+    if proc.stdout:
+        proc.stdout.close()
+
+
+def test_view_web_prints_the_url_and_stops_on_ctrl_c(tmp_path: Path) -> None:
+    proc, url = _start_view_web(tmp_path)
     try:
-        sel = selectors.DefaultSelector()
-        assert proc.stdout is not None
-        sel.register(proc.stdout, selectors.EVENT_READ)
-        line = ""
-        deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline and "http://" not in line:
-            if sel.select(0.5):
-                line = proc.stdout.readline()
-                if not line:
-                    break
-        sel.close()
-        assert line.startswith("web viewer: http://127.0.0.1:"), line
-        url = line.split()[2]
         with urllib.request.urlopen(url, timeout=5) as resp:
             assert resp.status == 200
         os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C in the terminal reaches the whole foreground group
         assert proc.wait(10) == 0
     finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        if proc.stdout:
-            proc.stdout.close()
+        _end(proc)
     assert _group_gone(proc.pid)
+
+
+def test_web_viewer_ends_with_its_parent_even_on_kill_9(tmp_path: Path) -> None:
+    proc, url = _start_view_web(tmp_path)
+    port = int(url.split("//", 1)[1].split("/", 1)[0].rsplit(":", 1)[1])
+    try:
+        with urllib.request.urlopen(url, timeout=5) as resp:
+            assert resp.status == 200
+    finally:
+        _end(proc)  # SIGKILL: no handler of the viewer's parent runs
+    deadline = time.monotonic() + 10.0
+    serving = True
+    while serving and time.monotonic() < deadline:
+        with socket.socket() as s:
+            serving = s.connect_ex(("127.0.0.1", port)) == 0
+        time.sleep(0.1)
+    assert not serving, f"the web viewer still serves on port {port} after its parent was killed"
 
 
 def test_spawn_with_an_unusable_display_fails_clearly(
