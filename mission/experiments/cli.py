@@ -62,7 +62,10 @@ def run_specs(
     process. Otherwise local: ``workers`` processes, or this one.
     """
     done = store.done_keys()
-    todo = [s for s in specs if s.key not in done]
+    # Longest first (the intruder's distance r0 sets both the start transit and the game's length): with
+    # the longest runs last, the sweep's end had one worker busy and the others idle. Results do not depend
+    # on the order (rows carry their keys; a reused vehicle gives what a fresh one gives).
+    todo = sorted((s for s in specs if s.key not in done), key=lambda s: -s.r0_m)
     ok = failed = 0
     interrupted = False
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="run", dynamic_ncols=True)
