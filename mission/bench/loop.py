@@ -13,6 +13,14 @@ from importlib.resources import files
 from perimeter_mav.runner.demo import run_sim_game
 from perimeter_mav.scenario import load_scenario
 
+#: Where the decision latency goes, and the runner's CPU per tick (the game result's ``loop`` keys).
+BREAKDOWN = (
+    "state_to_decision_us_median",
+    "decision_compute_us_median",
+    "send_us_median",
+    "runner_cpu_ms_per_tick",
+)
+
 
 def run(repeats: int = 3, autopilot: str = "ardupilot") -> dict[str, float]:
     """Median over ``repeats`` demo games of the loop's figures."""
@@ -20,6 +28,7 @@ def run(repeats: int = 3, autopilot: str = "ardupilot") -> dict[str, float]:
     med: list[float] = []
     p99: list[float] = []
     rtf: list[float] = []
+    parts: dict[str, list[float]] = {k: [] for k in BREAKDOWN}
     for _ in range(repeats):
         res = run_sim_game(scenario, lockstep=True, autopilot=autopilot, log=lambda _m: None)
         loop = res.loop
@@ -30,10 +39,15 @@ def run(repeats: int = 3, autopilot: str = "ardupilot") -> dict[str, float]:
         med.append(loop.decision_latency_us_median)
         p99.append(loop.decision_latency_us_p99)
         rtf.append(loop.realtime_factor)
+        for key in BREAKDOWN:
+            value = getattr(loop, key)
+            if value is not None:
+                parts[key].append(value)
     return {
         "decision_latency_us_median": statistics.median(med),
         "decision_latency_us_p99": statistics.median(p99),
         "game_realtime_factor": statistics.median(rtf),
         "games": float(repeats),
         "loop_rate_hz": scenario.loop_rate_hz,
+        **{key: statistics.median(v) for key, v in parts.items() if v},
     }

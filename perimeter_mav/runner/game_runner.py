@@ -135,6 +135,11 @@ class LoopStats:
     wall_end_s: float = 0.0
     t_game_s: float = 0.0
     lockstep_repeats: int = 0
+    state_to_decide_us: list[float] = field(default_factory=list)  # newer state's arrival -> deciding
+    decide_us: list[float] = field(default_factory=list)  # both strategies, setpoints encoded
+    send_us: list[float] = field(default_factory=list)  # deciding done -> last setpoint sent
+    cpu_start_s: float = 0.0  # time.process_time() at the game's start and end
+    cpu_end_s: float = 0.0
 
     def summary(self) -> LoopSummary:
         """The loop statistics of the result."""
@@ -156,7 +161,20 @@ class LoopStats:
             setpoint_age_ms_max=max(self.state_age_ms) if self.state_age_ms else None,
             state_skew_ms_max=max(self.skew_ms) if self.skew_ms else None,
             lockstep_repeats=self.lockstep_repeats,
+            state_to_decision_us_median=median_or_none(self.state_to_decide_us),
+            decision_compute_us_median=median_or_none(self.decide_us),
+            send_us_median=median_or_none(self.send_us),
+            runner_cpu_ms_per_tick=(
+                1e3 * (self.cpu_end_s - self.cpu_start_s) / self.ticks
+                if self.ticks and self.cpu_end_s
+                else None
+            ),
         )
+
+
+def median_or_none(values: list[float]) -> float | None:
+    """The median, or None for no values."""
+    return statistics.median(values) if values else None
 
 
 @dataclass(slots=True)
@@ -768,6 +786,7 @@ class GameRunner:
         t0 = self.sim_time_s  # the game clock starts here, on the vehicles' time
         self.rec.scene(R_m=R, fence_radius_m=s.fence_radius, fence_altitude_m=s.fence_altitude)
         self.stats.wall_start_s = time.monotonic()
+        self.stats.cpu_start_s = time.process_time()
         detector = TerminalDetector(s)
         while True:
             self.step(fresh_states=True)
@@ -783,18 +802,25 @@ class GameRunner:
             rec = verdict.terminal
             if rec is not None:
                 self.stats.wall_end_s = time.monotonic()
+                self.stats.cpu_end_s = time.process_time()
                 self.stats.t_game_s = t
                 hit = rec.event
                 winner = winner_of(hit)
                 self._event(f"terminal event: {hit} at t = {rec.t_s:.2f} s ({winner or 'no'} winner)")
                 return rec, detector.base_record
             # --- decide and command (on the newest states there are: a stale one is the degraded case)
+            t_decide = time.monotonic()
             t_sent, dcmd, acmd, d_pos, a_pos = self.decide_and_send(t, pd, pa)
+            t_decided = time.monotonic()
             if self.lockstep:  # the targets leave with the next period's advance: ask for it now
                 t_sent = self._lockstep_begin()
             newer = max(dl.rx_mono_s, al.rx_mono_s)
-            self.stats.ticks += 1
-            self.stats.latency_us.append((t_sent - newer) * 1e6)
+            st = self.stats
+            st.ticks += 1
+            st.latency_us.append((t_sent - newer) * 1e6)
+            st.state_to_decide_us.append((t_decide - newer) * 1e6)
+            st.decide_us.append((t_decided - t_decide) * 1e6)
+            st.send_us.append(max(t_sent - t_decided, 0.0) * 1e6)  # realtime: sent inside the deciding
             age_d, age_a = self._state_age_s(self.d), self._state_age_s(self.a)
             self.stats.state_age_ms.append(max(age_d, age_a) * 1e3)
             self.stats.skew_ms.append(abs(age_d - age_a) * 1e3)  # the two states' capture instants apart

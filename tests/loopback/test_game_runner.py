@@ -55,6 +55,14 @@ def check_against_first_order(result: dict, v_D: float = 0.8) -> None:
     assert loop["ticks"] > 10
     for key in ("decision_latency_us_median", "decision_latency_us_p99", "rate_hz", "setpoint_age_ms_median"):
         assert loop[key] is not None
+    # the latency's parts: each tick's arrival-to-deciding is a part of that tick's latency, so its median is
+    # at most the latency's; deciding takes time; the runner's CPU per tick fits in the wall time per tick
+    parts = ("state_to_decision_us_median", "decision_compute_us_median", "send_us_median")
+    assert all(loop[k] is not None and loop[k] >= 0.0 for k in parts), {k: loop[k] for k in parts}
+    assert loop["state_to_decision_us_median"] <= loop["decision_latency_us_median"]
+    assert loop["decision_compute_us_median"] > 0.0
+    wall_ms_per_tick = 1e3 * loop["wall_s"] / loop["ticks"]
+    assert 0.0 < loop["runner_cpu_ms_per_tick"] <= wall_ms_per_tick * (os.cpu_count() or 1)
 
 
 def run_cli(*args: str, timeout: float = 180) -> subprocess.CompletedProcess[str]:
