@@ -99,11 +99,15 @@ def test_lockstep_lost_advance_acks_at_connect_and_mid_game(fault_proxy):
 
 
 def test_realtime_game_rides_out_20_percent_loss_both_ways(fault_proxy):
+    # The demo's R = 10 m game: at R = 3 m the sim's margin is 0.36 m of arc, and the delays the losses add
+    # tip it to a capture in about one game in four (`perimeter-mav bench faults realtime`: 5 of 20; a
+    # fresh-clone CI run hit one), which says nothing about riding out the loss.
     loss = ("--loss", "0.2", "--seed", "11")
-    result, counters = _game(fault_proxy, loss, loss, lockstep=False, speedup=2.0)
+    result, counters = _game(fault_proxy, loss, loss, lockstep=False, speedup=2.0, scenario={})
     assert result.get("error") is None, result.get("error")
     assert result["winner"] == "intruder" == result["first_order"]["winner"]
-    assert counters[0]["down"]["dropped"] > 50
+    assert result["l_d_over_R"] == pytest.approx(result["first_order"]["l_d_over_R"], abs=0.15)
+    assert counters[0]["down"]["dropped"] > 50 and counters[0]["up"]["dropped"] > 50
 
 
 def test_lost_takeoff_ack_is_judged_by_the_climb(fault_proxy):
