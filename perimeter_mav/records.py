@@ -95,13 +95,12 @@ class LoopSummary:
     setpoint_age_ms_max: float | None = None
     state_skew_ms_max: float | None = None
     lockstep_repeats: int = 0
-    # where the decision latency goes (medians per tick; their sum is about the latency's median):
-    state_to_decision_us_median: float | None = None  # the newer state in -> deciding (rest of its datagram,
-    # supervision, terminal check)
-    decision_compute_us_median: float | None = None  # both strategies and their setpoints encoded
-    send_us_median: float | None = (
-        None  # the tick's datagrams out (lockstep: the advances with the setpoints)
-    )
+    # Where the decision latency goes, medians per tick (in lockstep each tick's three add up to its latency):
+    # the newer state's arrival -> deciding (the rest of its datagram, supervision, the terminal check);
+    # deciding (both strategies, their setpoints encoded); the tick's datagrams out (lockstep: the advances).
+    state_to_decision_us_median: float | None = None
+    decision_compute_us_median: float | None = None
+    send_us_median: float | None = None
     runner_cpu_ms_per_tick: float | None = None  # the runner process's CPU time over the game, per tick
 
 

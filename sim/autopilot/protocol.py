@@ -201,7 +201,7 @@ class StreamSchedule:
         self._changed()
 
     def _changed(self) -> None:
-        """After the schedule's entries changed: their order by id, and the earliest due time (a bound)."""
+        """After the schedule's entries changed: their order by id, and the earliest due time."""
         self._order = sorted(self._next_due_s)
         self._earliest_s = min(self._next_due_s.values(), default=math.inf)
 
