@@ -17,6 +17,7 @@ the way: hold mode first, then the error.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import math
 import time
@@ -331,17 +332,34 @@ class IdentifyRunner:
         )
         self._stream = (hover.copy(), None)
         t_calm: list[float] = []
+        window: collections.deque[tuple[float, FloatArray]] = collections.deque()  # inside, newest last
 
         def settled() -> bool:
+            """Within 0.3 m of the hover point and still for SETTLE_S.
+
+            Still by the reported velocity or, where the velocity estimate is noisy (PX4 SIH's spikes above
+            0.1 m/s while it hovers), by the positions of that span, as the game runner judges its start.
+            """
             local = link.local
             assert local is not None
-            calm = float(np.linalg.norm(local.vel_ned_mps)) < SETTLE_SPEED_MPS
-            calm = calm and float(np.linalg.norm(local.pos_ned_m - hover)) < 0.3
+            now = self.sim_time_s
+            inside = float(np.linalg.norm(local.pos_ned_m - hover)) < 0.3
+            calm = inside and float(np.linalg.norm(local.vel_ned_mps)) < SETTLE_SPEED_MPS
             if not calm:
                 t_calm.clear()
             elif not t_calm:
-                t_calm.append(self.sim_time_s)
-            return bool(t_calm) and self.sim_time_s - t_calm[0] >= SETTLE_S
+                t_calm.append(now)
+            if not inside:
+                window.clear()
+            else:
+                window.append((now, local.pos_ned_m.copy()))
+                while now - window[0][0] > SETTLE_S:
+                    window.popleft()
+            span = now - window[0][0] if window else 0.0
+            still = span >= 0.9 * SETTLE_S and (
+                float(np.linalg.norm(local.pos_ned_m - window[0][1])) < SETTLE_SPEED_MPS * span
+            )
+            return (bool(t_calm) and now - t_calm[0] >= SETTLE_S) or still
 
         self._wait(settled, self.cfg.start_timeout_s, "settling at the hover point")
         self._event(f"hovering at {np.round(hover, 2).tolist()} (NED)")
