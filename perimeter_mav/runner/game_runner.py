@@ -66,6 +66,7 @@ from perimeter_mav.runner.outcome import (
     apply_outcome,
     first_order_reference,
 )
+from perimeter_mav.runner.stillness import PositionStillness
 from perimeter_mav.runner.supervision import SupervisionError, Supervisor
 from perimeter_mav.scenario import Scenario
 from perimeter_mav.strategy import Command, GameParams, Observation, make_strategy
@@ -664,7 +665,7 @@ class GameRunner:
         # Climb first (air vehicles), then go to the start points. A vehicle that took off by command gets
         # no setpoint before it has reached its takeoff altitude.
         climbing = {agent.role for agent in self.agents if agent.is_air}
-        settled: collections.deque[tuple[float, FloatArray, FloatArray, bool]] = collections.deque()
+        stillness = PositionStillness(SETTLE_S, SETTLE_SPEED_MPS)  # defender 3-D, intruder horizontal
         for agent in self.agents:
             if agent.role in climbing and agent.p.takeoff == "setpoint":
                 here = self.pos_g(agent)
@@ -694,19 +695,9 @@ class GameRunner:
                 ea = float(np.linalg.norm((pa - a0)[:2]))
                 tol = self.s.start_tolerance_m
                 inside = ed < tol and ea < tol
-                settled.append((self.sim_time_s, pd, pa, inside))
-                while settled and self.sim_time_s - settled[0][0] > SETTLE_S:
-                    settled.popleft()
                 # still: by the reported speed, or (a noisy velocity estimate, PX4 SIH) by the positions of
                 # the last SETTLE_S, all inside the tolerance and moving less than SETTLE_SPEED_MPS
-                t_w, pd_w, pa_w, _ = settled[0]
-                span = self.sim_time_s - t_w
-                calm = (
-                    span >= 0.9 * SETTLE_S
-                    and all(ok for *_, ok in settled)
-                    and float(np.linalg.norm(pd - pd_w)) < SETTLE_SPEED_MPS * span
-                    and float(np.linalg.norm((pa - pa_w)[:2])) < SETTLE_SPEED_MPS * span
-                )
+                calm = stillness.still(self.sim_time_s, (pd, pa[:2]), inside)
                 if inside and ((vd < SETTLE_SPEED_MPS and va < SETTLE_SPEED_MPS) or calm):
                     self._event(f"both at start: defender error {ed:.3f} m, intruder error {ea:.3f} m")
                     self._stream.clear()

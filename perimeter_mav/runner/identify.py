@@ -17,7 +17,6 @@ the way: hold mode first, then the error.
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import math
 import time
@@ -35,6 +34,7 @@ from perimeter_mav.link.lockstep import LockstepDriver
 from perimeter_mav.link.profiles import AutopilotProfile, profile_for
 from perimeter_mav.link.vehicle_link import Message, VehicleLink
 from perimeter_mav.mavwire import mavlink2 as M
+from perimeter_mav.runner.stillness import PositionStillness
 from perimeter_mav.runner.supervision import Supervisor
 
 FloatArray = NDArray[np.float64]
@@ -332,7 +332,7 @@ class IdentifyRunner:
         )
         self._stream = (hover.copy(), None)
         t_calm: list[float] = []
-        window: collections.deque[tuple[float, FloatArray]] = collections.deque()  # inside, newest last
+        stillness = PositionStillness(SETTLE_S, SETTLE_SPEED_MPS)
 
         def settled() -> bool:
             """Within 0.3 m of the hover point and still for SETTLE_S.
@@ -349,16 +349,7 @@ class IdentifyRunner:
                 t_calm.clear()
             elif not t_calm:
                 t_calm.append(now)
-            if not inside:
-                window.clear()
-            else:
-                window.append((now, local.pos_ned_m.copy()))
-                while now - window[0][0] > SETTLE_S:
-                    window.popleft()
-            span = now - window[0][0] if window else 0.0
-            still = span >= 0.9 * SETTLE_S and (
-                float(np.linalg.norm(local.pos_ned_m - window[0][1])) < SETTLE_SPEED_MPS * span
-            )
+            still = stillness.still(now, (local.pos_ned_m.copy(),), inside)
             return (bool(t_calm) and now - t_calm[0] >= SETTLE_S) or still
 
         self._wait(settled, self.cfg.start_timeout_s, "settling at the hover point")
