@@ -95,7 +95,23 @@ def intruder_position(psi_a_rad: float, r_m: float) -> FloatArray:
     return spherical_to_cartesian(psi_a_rad, 0.0, r_m)
 
 
+def norm(v: FloatArray) -> float:
+    """``np.linalg.norm(v)`` of a 1-D float vector, bit for bit, without its Python overhead.
+
+    It is what ``np.linalg.norm`` computes for a real vector (``sqrt(v . v)`` of the vector raveled), minus
+    some 2 us of argument handling per call; the game's moves and the runner's loop call it tens of times
+    a tick.
+    """
+    v = v.ravel(order="K")
+    return math.sqrt(float(v.dot(v)))
+
+
 def great_circle_angle(u_m: FloatArray, v_m: FloatArray) -> float:
     """Central angle (rad) between two directions, robust near 0 and pi (atan2 form)."""
-    cross = np.cross(u_m, v_m)
-    return math.atan2(float(np.linalg.norm(cross)), float(np.dot(u_m, v_m)))
+    u = np.asarray(u_m, dtype=float)
+    v = np.asarray(v_m, dtype=float)
+    u0, u1, u2 = float(u[0]), float(u[1]), float(u[2])
+    v0, v1, v2 = float(v[0]), float(v[1]), float(v[2])
+    # np.cross(u, v), the same products and differences (np.cross costs some 40 us a call)
+    cross = np.array([u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0])
+    return math.atan2(norm(cross), float(u.dot(v)))

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from perimeter_mav.game.breaching import optimal_breaching
 from perimeter_mav.game.errors import GameInputError
-from perimeter_mav.game.frames import relative_config
+from perimeter_mav.game.frames import norm, relative_config
 
 FloatArray = NDArray[np.float64]
 
@@ -75,11 +75,11 @@ def move_defender_arc(
     _check_step("dl_arc", dl, R)
     d = np.asarray(defender_pos_g_m, dtype=float)
     b = np.asarray(target_pos_g_m, dtype=float)
-    d_hat = d / np.linalg.norm(d)
-    b_hat = b / np.linalg.norm(b)
-    cos_g = float(np.dot(d_hat, b_hat))
+    d_hat = d / norm(d)
+    b_hat = b / norm(b)
+    cos_g = float(d_hat.dot(b_hat))
     perp = b_hat - cos_g * d_hat
-    sin_g = float(np.linalg.norm(perp))
+    sin_g = norm(perp)
     gamma = math.atan2(sin_g, cos_g)
     if R * gamma <= dl:
         goal: FloatArray = R * b_hat
@@ -87,7 +87,7 @@ def move_defender_arc(
     if sin_g < 1e-15:
         # Antipodal: move along the base circle (counter-clockwise).
         perp = np.array([-d_hat[1], d_hat[0], 0.0])
-        sin_g = float(np.linalg.norm(perp)) or 1.0
+        sin_g = norm(perp) or 1.0
     t_hat = perp / sin_g
     delta = dl / R
     out: FloatArray = R * (math.cos(delta) * d_hat + math.sin(delta) * t_hat)

@@ -42,6 +42,7 @@ from perimeter_mav.game.frames import (
     defender_position,
     great_circle_angle,
     intruder_position,
+    norm,
     relative_config,
     wrap_angle,
 )
@@ -187,7 +188,7 @@ def l_d_over_R(defender_pos_g_m: FloatArray, intruder_pos_g_m: FloatArray) -> fl
 
 def l_s_over_R(defender_pos_g_m: FloatArray, intruder_pos_g_m: FloatArray, R: float) -> float:
     """Distance between the agents, over ``R`` (section IV-B)."""
-    return float(np.linalg.norm(np.asarray(defender_pos_g_m) - np.asarray(intruder_pos_g_m))) / R
+    return norm(np.asarray(defender_pos_g_m, dtype=float) - np.asarray(intruder_pos_g_m, dtype=float)) / R
 
 
 class _Motion:
@@ -202,10 +203,21 @@ class _Motion:
         self.b_d = None if aim_d is None else breaching_point(aim_d, cfg.R)
         self.b_a = None if aim_a is None else breaching_point(aim_a, cfg.R)
         self.aim_d = aim_d
+        # fraction -> position: a step asks for the same fractions more than once (f = 0 and 1 above all)
+        self._defender_at: dict[float, FloatArray] = {}
+        self._intruder_at: dict[float, FloatArray] = {}
+        self._gap_at: dict[float, tuple[float, float]] = {}
 
     def defender(self, f: float) -> FloatArray:
         if self.b_d is None or f <= 0.0:
             return self.d0
+        pos = self._defender_at.get(f)
+        if pos is None:
+            pos = self._defender_at[f] = self._defender(f)
+        return pos
+
+    def _defender(self, f: float) -> FloatArray:
+        assert self.b_d is not None
         if self.cfg.defender_step == "eq9":
             psi_d = math.atan2(self.d0[1], self.d0[0])
             phi_d = math.atan2(self.d0[2], math.hypot(self.d0[0], self.d0[1]))
@@ -216,31 +228,41 @@ class _Motion:
     def intruder(self, f: float) -> FloatArray:
         if self.b_a is None or f <= 0.0:
             return self.a0
+        pos = self._intruder_at.get(f)
+        if pos is None:
+            pos = self._intruder_at[f] = self._intruder(f)
+        return pos
+
+    def _intruder(self, f: float) -> FloatArray:
+        assert self.b_a is not None
         delta = self.b_a - self.a0
-        dist = float(np.linalg.norm(delta))
+        dist = norm(delta)
         step = f * self.dla
         return self.b_a.copy() if dist <= step else self.a0 + delta * (step / dist)
 
     def breach_fraction(self) -> float | None:
         if self.b_a is None:
             return None
-        remaining = float(np.linalg.norm(self.b_a - self.a0))
+        remaining = norm(self.b_a - self.a0)
         return remaining / self.dla if remaining <= self.dla else None
 
     def defender_base_fraction(self) -> float | None:
         if self.b_d is None or self.d0[2] <= 0.0:
             return None
         if self.cfg.defender_step == "eq9":
-            remaining = float(np.linalg.norm(self.b_d - self.d0))  # eq. (9) steps by chords
+            remaining = norm(self.b_d - self.d0)  # eq. (9) steps by chords
         else:
             remaining = self.cfg.R * great_circle_angle(self.d0, self.b_d)
         return remaining / self.dl if remaining <= self.dl else None
 
     def capture_gap(self, f: float) -> tuple[float, float]:
         """(signed azimuth gap psi_A - psi_D, defender elevation) at fraction f."""
-        d, a = self.defender(f), self.intruder(f)
-        gap = wrap_angle(math.atan2(a[1], a[0]) - math.atan2(d[1], d[0]))
-        return gap, float(d[2])
+        out = self._gap_at.get(f)
+        if out is None:
+            d, a = self.defender(f), self.intruder(f)
+            gap = wrap_angle(math.atan2(a[1], a[0]) - math.atan2(d[1], d[0]))
+            out = self._gap_at[f] = (gap, float(d[2]))
+        return out
 
     def capture_fraction(self) -> float | None:
         R, c = self.cfg.R, self.cfg.capture_m

@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perimeter_mav.game.breaching import warm_up
+from perimeter_mav.game.frames import norm
 from perimeter_mav.geo import GeoOrigin
 from perimeter_mav.link.errors import (
     CommandRefusedError,
@@ -564,10 +565,11 @@ class GameRunner:
         probe = make_strategy("intruder", self.s.intruder_strategy, self.params)
         cmd = probe.decide(Observation(0.0, d0, np.array([a0[0], a0[1], 0.0])))
         u = np.array([cmd.vel_g_mps[0], cmd.vel_g_mps[1], 0.0])
-        norm = float(np.linalg.norm(u))
-        if norm < 1e-9:
+        length = norm(u)
+        if length < 1e-9:
             return None
-        return a0 - self.s.approach_m * u / norm
+        out: FloatArray = a0 - self.s.approach_m * u / length
+        return out
 
     def _wait_state(self, achieved: Callable[[], bool], timeout_s: float) -> bool:
         """Step until ``achieved()`` (True) or ``timeout_s`` of loop time passes (False)."""
@@ -680,19 +682,16 @@ class GameRunner:
                         self._event(f"{agent.role}: climb done at {self._altitude(agent):.2f} m")
                 else:
                     self._stream[agent.role] = goals[agent.role]
-            if (
-                approach is not None
-                and float(np.linalg.norm((self.pos_g(self.a) - approach)[:2])) < self.s.start_tolerance_m
-            ):
+            if approach is not None and norm((self.pos_g(self.a) - approach)[:2]) < self.s.start_tolerance_m:
                 self._event(f"intruder: lined up at {np.round(approach, 2).tolist()}, now to its start point")
                 approach = None
                 goals["intruder"] = a0
             if not climbing and approach is None:
                 pd, pa = self.pos_g(self.d), self.pos_g(self.a)
-                vd = float(np.linalg.norm(self.d.link.local.vel_ned_mps)) if self.d.link.local else 1.0
-                va = float(np.linalg.norm(self.a.link.local.vel_ned_mps)) if self.a.link.local else 1.0
-                ed = float(np.linalg.norm(pd - d0))
-                ea = float(np.linalg.norm((pa - a0)[:2]))
+                vd = norm(self.d.link.local.vel_ned_mps) if self.d.link.local else 1.0
+                va = norm(self.a.link.local.vel_ned_mps) if self.a.link.local else 1.0
+                ed = norm(pd - d0)
+                ea = norm((pa - a0)[:2])
                 tol = self.s.start_tolerance_m
                 inside = ed < tol and ea < tol
                 # still: by the reported speed, or (a noisy velocity estimate, PX4 SIH) by the positions of
@@ -902,18 +901,18 @@ class GameRunner:
         """
         p = agent.p
         if p.speed_trim:
-            vel_g_mps = vel_g_mps * self._trim(agent, float(np.linalg.norm(tangent_g_mps[:2])))
+            vel_g_mps = vel_g_mps * self._trim(agent, norm(tangent_g_mps[:2]))
         if p.setpoint_form == "velocity":
             return self.send_velocity(agent, vel_g_mps)
         ref = self._refs.get(agent.role)
         ref = pos_g_m.copy() if ref is None else ref + tangent_g_mps * self.s.dt_s
         if agent is self.d:
-            ref = ref * (self.s.R_m / max(float(np.linalg.norm(ref)), 1e-9))
+            ref = ref * (self.s.R_m / max(norm(ref), 1e-9))
             ref[2] = max(float(ref[2]), 0.0)
         else:
             ref[2] = self.s.intruder_altitude_m if agent.is_air else 0.0
         off = ref - pos_g_m
-        dist = float(np.linalg.norm(off))
+        dist = norm(off)
         if dist > REFERENCE_LEASH_M:
             ref = pos_g_m + off * (REFERENCE_LEASH_M / dist)
         self._refs[agent.role] = ref
@@ -933,7 +932,7 @@ class GameRunner:
         while track and track[-1][0] - track[0][0] > TRIM_WINDOW_S:
             track.popleft()
         if target_mps > 0.1 and len(track) > 1 and track[-1][0] - track[0][0] >= 0.6 * TRIM_WINDOW_S:
-            speed = float(np.linalg.norm(track[-1][1] - track[0][1])) / (track[-1][0] - track[0][0])
+            speed = norm(track[-1][1] - track[0][1]) / (track[-1][0] - track[0][0])
             g += TRIM_GAIN_PER_S * (target_mps - speed) / target_mps * self.s.dt_s
         g = min(max(g, 0.4), 2.0)
         self._trims[agent.role] = g

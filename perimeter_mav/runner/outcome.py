@@ -16,6 +16,7 @@ back from a .tlog, so a replayed game is judged exactly as a live one (docs/runn
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -131,7 +132,23 @@ def apply_outcome(
 
 
 def first_order_game(s: Scenario, *, record: bool = False) -> PointGameResult:
-    """The scenario's game as point particles under perfect control, with the scenario's strategies."""
+    """The scenario's game as point particles under perfect control, with the scenario's strategies.
+
+    The game is pure (same scenario, same result), so one without trajectories is played once per process
+    for a scenario: an experiment run asks for it twice (its row and its runner's reference), trials of one
+    radius in a worker share the nominal one. Treat the result as read-only.
+    """
+    if not record:
+        return _first_order_summary(s)
+    return _play_first_order(s, record=True)
+
+
+@functools.lru_cache(maxsize=16)
+def _first_order_summary(s: Scenario) -> PointGameResult:
+    return _play_first_order(s, record=False)
+
+
+def _play_first_order(s: Scenario, *, record: bool) -> PointGameResult:
     cfg = PointGameConfig(
         R=s.R_m,
         psi0=s.psi0_rad,

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from perimeter_mav.closedloop import POINT_MODEL, ClosedLoopModel
 from perimeter_mav.game.errors import GameInputError
+from perimeter_mav.game.frames import norm
 from perimeter_mav.game.moves import breaching_point, move_defender_arc, move_defender_eq9, move_intruder
 
 FloatArray = NDArray[np.float64]
@@ -109,7 +110,7 @@ def defender_command(params: GameParams, defender_pos_g_m: FloatArray, aim: floa
     else:
         pos = move_defender_arc(d, b, params.R, params.dl)
     delta = pos - d
-    n = float(np.linalg.norm(delta))
+    n = norm(delta)
     vel = delta * (params.v_D / n) if n > 0.0 else np.zeros(3)
     return Command(pos, vel, b, aim)
 
@@ -123,6 +124,6 @@ def intruder_command(params: GameParams, intruder_pos_g_m: FloatArray, aim: floa
     pos[2] = a[2]  # a low-flying intruder keeps its altitude; a ground vehicle has z = 0 anyway
     delta = pos - a
     delta[2] = 0.0
-    n = float(np.linalg.norm(delta))
+    n = norm(delta)
     vel = delta * (params.v_A / n) if n > 0.0 else np.zeros(3)
     return Command(pos, vel, breaching_point(aim, params.R), aim)

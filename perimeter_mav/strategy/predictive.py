@@ -33,6 +33,7 @@ import numpy as np
 
 from perimeter_mav.closedloop import ClosedLoopModel, simulate
 from perimeter_mav.game.dispersal import DefenderHedge
+from perimeter_mav.game.frames import norm
 from perimeter_mav.game.pointgame import OptimalAim
 from perimeter_mav.strategy.base import (
     Command,
@@ -49,7 +50,7 @@ HISTORY_PAST_S = 1.0  # commands kept beyond the model's delay
 def _on_hemisphere(p: FloatArray, R: float) -> FloatArray:
     """``p`` projected onto the hemisphere of radius ``R`` (not below the base)."""
     q = np.array([float(p[0]), float(p[1]), max(float(p[2]), 0.0)])
-    n = float(np.linalg.norm(q))
+    n = norm(q)
     if n <= 0.0:
         return np.array([R, 0.0, 0.0])
     out: FloatArray = q * (R / n)

@@ -119,3 +119,23 @@ def test_algorithm3_holds_once_decided():
     assert cmd.theta_star_abs_rad is None
     np.testing.assert_allclose(cmd.defender_cmd_g_m, d)
     np.testing.assert_allclose(cmd.intruder_cmd_g_m, a)
+
+
+_vec3 = st.lists(st.floats(-1e6, 1e6, allow_nan=False, allow_subnormal=False), min_size=3, max_size=3).map(
+    lambda v: np.array(v, dtype=float)
+)
+
+
+@settings(max_examples=500, deadline=None)
+@given(u=_vec3, v=_vec3)
+def test_fast_norm_and_central_angle_are_numpys_bit_for_bit(u, v):
+    """The game's fast norm and central angle give numpy's numbers exactly (the lockstep results rest on it)."""
+    from perimeter_mav.game.frames import norm
+
+    assert norm(u) == float(np.linalg.norm(u))
+    assert norm(u[:2]) == float(np.linalg.norm(u[:2]))
+    assert norm(u[::2]) == float(np.linalg.norm(u[::2]))  # a strided view, raveled as numpy does
+    numpy_angle = math.atan2(float(np.linalg.norm(np.cross(u, v))), float(np.dot(u, v)))
+    assert great_circle_angle(u, v) == numpy_angle or (
+        math.isnan(numpy_angle) and math.isnan(great_circle_angle(u, v))
+    )
