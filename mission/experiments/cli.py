@@ -28,7 +28,19 @@ from mission.experiments import compare, scale
 from mission.experiments.runs import FILES_KEY, RunSpec, execute, execute_detached, worker_init, worker_pool
 from mission.experiments.store import ResultStore, write_csv
 
-DEFAULT_WORKERS = max(1, min(3, (os.cpu_count() or 1) + 1))  # parallel local runs
+
+def _cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+# Parallel local runs: one per core. A lockstep run keeps about one core busy (runner, then both vehicles at
+# once), so more workers than cores only add contention: on 2 cores the full sim scale sweep took 120 s with
+# 3 workers against 98 s with 2, at 98 % CPU both times (the extra game's processes cost CPU per tick).
+DEFAULT_WORKERS = max(1, _cores())
 DEFAULT_TRIALS = {("scale", "point"): 1, ("scale", "sim"): 3, ("compare", "point"): 1, ("compare", "sim"): 1,
                   ("scale", "sitl"): 1, ("compare", "sitl"): 1}  # fmt: skip
 
@@ -452,7 +464,7 @@ def build_experiment_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--workers",
         type=int,
         default=DEFAULT_WORKERS,
-        help=f"parallel runs (default {DEFAULT_WORKERS}: cores + 1, at most 3)",
+        help=f"parallel runs (default {DEFAULT_WORKERS}: one per core)",
     )
     p.add_argument(
         "--out",
