@@ -5,6 +5,7 @@ The generated pymavlink dialect is used purely as a codec; nothing here opens a 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -62,8 +63,12 @@ def px4_custom_mode(name: str) -> tuple[int, int]:
     return main, sub
 
 
+@functools.lru_cache(maxsize=256)
 def mode_name(autopilot: int, mav_type: int, custom_mode: int) -> str:
-    """Name of a heartbeat's custom_mode in its autopilot's numbering (``?N`` when unknown)."""
+    """Name of a heartbeat's custom_mode in its autopilot's numbering (``?N`` when unknown).
+
+    Cached: the runner's supervision and tick records ask for both vehicles' modes every tick.
+    """
     if autopilot == mavlink2.MAV_AUTOPILOT_PX4:
         return px4_mode_name(custom_mode)
     rover = mav_type in (mavlink2.MAV_TYPE_GROUND_ROVER, mavlink2.MAV_TYPE_SURFACE_BOAT)

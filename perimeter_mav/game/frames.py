@@ -52,7 +52,7 @@ def cartesian_to_spherical(pos_g_m: FloatArray) -> tuple[float, float, float]:
 
     At the origin the angles are 0 by convention.
     """
-    x, y, z = (float(v) for v in pos_g_m[:3])
+    x, y, z = float(pos_g_m[0]), float(pos_g_m[1]), float(pos_g_m[2])
     horizontal = math.hypot(x, y)
     rho = math.hypot(horizontal, z)
     psi = math.atan2(y, x) if horizontal > 0.0 else 0.0

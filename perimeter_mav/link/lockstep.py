@@ -114,7 +114,8 @@ class LockstepDriver:
             p = self._pending.get(link.name)
             if p is None or p.done:
                 continue
-            link.pump()
+            if not link.acks.get(MAV_CMD_LOCKSTEP_ADVANCE):
+                link.pump()  # (the ACK came with the interval's positions: read already, nothing more to wait for)
             for ack in link.acks.pop(MAV_CMD_LOCKSTEP_ADVANCE, []):
                 result = ack.result
                 if result == M.MAV_RESULT_TEMPORARILY_REJECTED:
