@@ -79,19 +79,47 @@ class SimProcess(VehicleProcess):
 
 def start_sim(name: str, args: Sequence[str], *, port: int = 0, timeout_s: float = 60.0) -> SimProcess:
     """Start ``perimeter-sim ARGS --port PORT`` (0: any free port) and wait for its ready line."""
-    cmd = [sys.executable, "-m", "sim", *args, "--port", str(port), "--exit-on-eof"]
-    proc = subprocess.Popen(
-        cmd,
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    return start_sims([(name, args)], port=port, timeout_s=timeout_s)[0]
+
+
+def start_sims(
+    vehicles: Sequence[tuple[str, Sequence[str]]], *, port: int = 0, timeout_s: float = 60.0
+) -> list[SimProcess]:
+    """Start several ``perimeter-sim NAME ARGS`` processes at once, then wait for every ready line.
+
+    They load their Python and numba caches side by side (a pair comes up in about the time of one where a
+    core is free). If any of them fails, all are stopped and the first failure is raised.
+    """
+    procs: list[tuple[str, subprocess.Popen[str]]] = []
+    try:
+        for name, args in vehicles:
+            cmd = [sys.executable, "-m", "sim", *args, "--port", str(port), "--exit-on-eof"]
+            procs.append(
+                (
+                    name,
+                    subprocess.Popen(
+                        cmd,
+                        stdin=subprocess.PIPE,
+                        stdout=subprocess.PIPE,
+                        stderr=subprocess.PIPE,
+                        text=True,
+                        start_new_session=True,
+                    ),
+                )
+            )
+        deadline = time.monotonic() + timeout_s
+        return [_await_ready(name, proc, deadline, timeout_s) for name, proc in procs]
+    except BaseException:
+        for name, proc in procs:
+            SimProcess(name, proc, "", 0).stop()
+        raise
+
+
+def _await_ready(name: str, proc: subprocess.Popen[str], deadline: float, timeout_s: float) -> SimProcess:
+    """The started process once it printed its ready line (SimStartError: it exited or stayed silent)."""
     assert proc.stdout is not None
     sel = selectors.DefaultSelector()
     sel.register(proc.stdout, selectors.EVENT_READ)
-    deadline = time.monotonic() + timeout_s
     try:
         while time.monotonic() < deadline:
             if proc.poll() is not None:
@@ -103,9 +131,6 @@ def start_sim(name: str, args: Sequence[str], *, port: int = 0, timeout_s: float
                 if m:
                     return SimProcess(name, proc, m["host"], int(m["port"]), line.strip())
         raise SimStartError(f"{name}: perimeter-sim printed no ready line within {timeout_s:g} s")
-    except BaseException:
-        SimProcess(name, proc, "", 0).stop()
-        raise
     finally:
         sel.close()
 
@@ -114,13 +139,8 @@ def start_sim(name: str, args: Sequence[str], *, port: int = 0, timeout_s: float
 def sim_pair(
     defender_args: Sequence[str], intruder_args: Sequence[str]
 ) -> Iterator[tuple[SimProcess, SimProcess]]:
-    """Both vehicles of one game, always stopped on exit."""
-    d = start_sim("defender", defender_args)
-    try:
-        a = start_sim("intruder", intruder_args)
-    except BaseException:
-        d.stop()
-        raise
+    """Both vehicles of one game (started together), always stopped on exit."""
+    d, a = start_sims([("defender", defender_args), ("intruder", intruder_args)])
     try:
         yield d, a
     finally:
@@ -193,12 +213,12 @@ class SimPool:
             _stop_pair(pair)
             pair = None
         if pair is None:
-            d = start_sim("defender", [*defender[0], *defender[1].args()])
-            try:
-                a = start_sim("intruder", [*intruder[0], *intruder[1].args()])
-            except BaseException:
-                d.stop()
-                raise
+            d, a = start_sims(
+                [
+                    ("defender", [*defender[0], *defender[1].args()]),
+                    ("intruder", [*intruder[0], *intruder[1].args()]),
+                ]
+            )
             pair = (d, a)
             self.started += 1
         healthy = False

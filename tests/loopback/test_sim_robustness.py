@@ -130,3 +130,30 @@ def test_port_in_use_is_a_clean_error(start_sim):
         [sys.executable, "-m", "sim", "--port", str(sp.port)], capture_output=True, text=True, timeout=60
     )
     assert res.returncode == 2 and "cannot listen" in res.stderr
+
+
+def test_a_pair_started_together_is_stopped_together_when_one_fails():
+    """start_sims: both vehicles start at once; if one cannot, the other one does not outlive the failure."""
+    import os
+    import time
+
+    from perimeter_mav.runner.processes import SimStartError, start_sims
+
+    marker = f"--home=-35.36{os.getpid() % 10000:04d}1,149.1653,584,0"  # finds the healthy one in /proc
+    with pytest.raises(SimStartError, match=r"^bad: perimeter-sim exited with 2: .*--vehicle"):
+        start_sims([("good", ["--lockstep", marker]), ("bad", ["--lockstep", "--vehicle", "submarine"])])
+
+    def alive() -> bool:
+        for pid in os.listdir("/proc"):
+            try:
+                with open(f"/proc/{pid}/cmdline", "rb") as f:
+                    if marker.encode() in f.read():
+                        return True
+            except OSError:
+                continue
+        return False
+
+    deadline = time.monotonic() + 10.0
+    while alive() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive()
