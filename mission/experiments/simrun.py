@@ -135,7 +135,9 @@ def noisy_sensor(noise_sigma_m: float, seed: int) -> Callable[[LocalState], Loca
     rng = np.random.default_rng(seed)
 
     def sense(state: LocalState) -> LocalState:
-        return replace(state, pos_ned_m=state.pos_ned_m + rng.normal(0.0, noise_sigma_m, 3))
+        # (dataclasses.replace, by field introspection, took most of this hook's time: it runs per state)
+        noisy = state.pos_ned_m + rng.normal(0.0, noise_sigma_m, 3)
+        return LocalState(state.t_vehicle_s, noisy, state.vel_ned_mps, state.rx_mono_s, state.seq)
 
     return sense
 
