@@ -29,8 +29,9 @@ A metric whose event did not happen is ``None``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import Literal, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -191,6 +192,18 @@ def l_s_over_R(defender_pos_g_m: FloatArray, intruder_pos_g_m: FloatArray, R: fl
     return norm(np.asarray(defender_pos_g_m, dtype=float) - np.asarray(intruder_pos_g_m, dtype=float)) / R
 
 
+_K = TypeVar("_K")
+_V = TypeVar("_V")
+
+
+def _memo(cache: dict[_K, _V], key: _K, compute: Callable[[_K], _V]) -> _V:
+    """``compute(key)``, remembered in ``cache``."""
+    value = cache.get(key)
+    if value is None:
+        value = cache[key] = compute(key)
+    return value
+
+
 class _Motion:
     """Both agents' motion within one step, parameterised by the fraction ``f`` of the step."""
 
@@ -211,10 +224,7 @@ class _Motion:
     def defender(self, f: float) -> FloatArray:
         if self.b_d is None or f <= 0.0:
             return self.d0
-        pos = self._defender_at.get(f)
-        if pos is None:
-            pos = self._defender_at[f] = self._defender(f)
-        return pos
+        return _memo(self._defender_at, f, self._defender)
 
     def _defender(self, f: float) -> FloatArray:
         assert self.b_d is not None
@@ -228,10 +238,7 @@ class _Motion:
     def intruder(self, f: float) -> FloatArray:
         if self.b_a is None or f <= 0.0:
             return self.a0
-        pos = self._intruder_at.get(f)
-        if pos is None:
-            pos = self._intruder_at[f] = self._intruder(f)
-        return pos
+        return _memo(self._intruder_at, f, self._intruder)
 
     def _intruder(self, f: float) -> FloatArray:
         assert self.b_a is not None
@@ -257,12 +264,12 @@ class _Motion:
 
     def capture_gap(self, f: float) -> tuple[float, float]:
         """(signed azimuth gap psi_A - psi_D, defender elevation) at fraction f."""
-        out = self._gap_at.get(f)
-        if out is None:
-            d, a = self.defender(f), self.intruder(f)
-            gap = wrap_angle(math.atan2(a[1], a[0]) - math.atan2(d[1], d[0]))
-            out = self._gap_at[f] = (gap, float(d[2]))
-        return out
+        return _memo(self._gap_at, f, self._capture_gap)
+
+    def _capture_gap(self, f: float) -> tuple[float, float]:
+        d, a = self.defender(f), self.intruder(f)
+        gap = wrap_angle(math.atan2(a[1], a[0]) - math.atan2(d[1], d[0]))
+        return gap, float(d[2])
 
     def capture_fraction(self) -> float | None:
         R, c = self.cfg.R, self.cfg.capture_m
