@@ -138,9 +138,18 @@ def first_order_game(s: Scenario, *, record: bool = False) -> PointGameResult:
     for a scenario: an experiment run asks for it twice (its row and its runner's reference), trials of one
     radius in a worker share the nominal one. Treat the result as read-only.
     """
-    if not record:
-        return _first_order_summary(s)
-    return _play_first_order(s, record=True)
+    if record or not _hashable(s):
+        return _play_first_order(s, record=record)
+    return _first_order_summary(s)
+
+
+def _hashable(s: Scenario) -> bool:
+    """False for a scenario built in code with a list where the type says tuple (the cache needs a hash)."""
+    try:
+        hash(s)
+    except TypeError:
+        return False
+    return True
 
 
 @functools.lru_cache(maxsize=16)

@@ -53,3 +53,21 @@ def test_timeout_and_no_second_base_record():
     assert det.check(4.95, np.array([0.0, 10.0, 0.0]), pa).base_reached is None
     rec = det.check(5.0, np.array([0.0, 10.0, 0.0]), pa).terminal
     assert rec is not None and rec.event == "timeout" and rec.t_s == 5.0
+
+
+def test_first_order_game_cached_is_the_game_played_again():
+    """The cached first-order game (no trajectories) is the one a fresh play gives; any scenario works."""
+    from dataclasses import replace
+
+    from perimeter_mav.runner.outcome import first_order_game
+
+    s = from_mapping({"game": {"R_m": 7.0}})
+    cached = first_order_game(s)
+    assert first_order_game(s) is cached  # played once
+    fresh = first_order_game(s, record=True)  # never cached: played now
+    assert (cached.winner, cached.terminal_event) == (fresh.winner, fresh.terminal_event)
+    assert (cached.t_final_s, cached.l_d_over_R) == (fresh.t_final_s, fresh.l_d_over_R)
+    assert np.array_equal(cached.defender_pos_g_m, fresh.defender_pos_g_m)
+    # a scenario built in code with a list where a tuple belongs has no hash: played uncached, same game
+    unhashable = replace(s, center=list(s.center))  # type: ignore[arg-type]
+    assert first_order_game(unhashable).t_final_s == cached.t_final_s
