@@ -65,11 +65,17 @@ def validate_config(psi: float, phi: float, r: float, R: float, nu: float) -> tu
 
     Raises :class:`GameInputError` naming the argument and the accepted range.
     """
-    psi = _check_finite("psi", psi)
-    phi = _check_finite("phi", phi)
-    r = _check_finite("r", r)
-    R = _check_finite("R", R)
-    nu = _check_finite("nu", nu)
+    # the common case, every tick of a game: five finite floats (a sum of them is finite only then, or on an
+    # overflow, which the checks one by one then sort out)
+    if not (
+        type(psi) is type(phi) is type(r) is type(R) is type(nu) is float
+        and math.isfinite(psi + phi + r + R + nu)
+    ):
+        psi = _check_finite("psi", psi)
+        phi = _check_finite("phi", phi)
+        r = _check_finite("r", r)
+        R = _check_finite("R", R)
+        nu = _check_finite("nu", nu)
     if R <= 0.0:
         raise GameInputError("R", R, "> 0 (metres)")
     if not r > R:

@@ -228,3 +228,18 @@ def test_target_times_and_payoff_are_geometric():
     assert sol.tau_defender_s == pytest.approx(arc / 2.0, rel=1e-12)
     assert sol.tau_intruder_s == pytest.approx(float(np.linalg.norm(10 * b - a)) / 1.0, rel=1e-12)
     assert sol.payoff_s == pytest.approx(sol.tau_defender_s - sol.tau_intruder_s, abs=1e-12)
+
+
+def test_validate_config_fast_path_keeps_every_check():
+    """Five finite floats take the fast path; anything else is still checked argument by argument."""
+    from perimeter_mav.game.breaching import validate_config
+
+    assert validate_config(0.5, 0.5, 20.0, 10.0, 1.0) == (0.5, 0.5, 20.0, 10.0, 1.0)
+    assert validate_config(np.float64(0.5), 0.5, 20, 10.0, 1) == (0.5, 0.5, 20.0, 10.0, 1.0)  # converted
+    assert all(type(v) is float for v in validate_config(np.float64(0.5), 0.5, 20, 10.0, 1))
+    # finite, but the sum overflows: the checks one by one let it through
+    assert validate_config(1e308, 0.5, 1.7e308, 10.0, 1.0)[2] == 1.7e308
+    for bad, name in (((True, 0.5, 20.0, 10.0, 1.0), "psi"), ((0.5, 0.5, float("-inf"), 10.0, 1.0), "r")):
+        with pytest.raises(GameInputError) as info:
+            validate_config(*bad)
+        assert info.value.name == name
