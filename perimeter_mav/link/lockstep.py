@@ -106,15 +106,18 @@ class LockstepDriver:
         ack_seq = ack.get_seq()
         return sum(1 for k in range(1, n + 1) if link.seq_rx_index.get((ack_seq - k) % 256, -1) < p.rx_index0)
 
-    def poll(self) -> bool:
-        """Read both links, take ACKs, repeat what needs repeating; True once every advance is complete."""
+    def poll(self, *, read: bool = True) -> bool:
+        """Read both links, take ACKs, repeat what needs repeating; True once every advance is complete.
+
+        ``read=False``: only what the links have decoded already (for a caller that reads them itself).
+        """
         now = self._now()
         complete = True
         for link in self.links:
             p = self._pending.get(link.name)
             if p is None or p.done:
                 continue
-            if not link.acks.get(MAV_CMD_LOCKSTEP_ADVANCE):
+            if read and not link.acks.get(MAV_CMD_LOCKSTEP_ADVANCE):
                 link.pump()  # (the ACK came with the interval's positions: read already, nothing more to wait for)
             for ack in link.acks.pop(MAV_CMD_LOCKSTEP_ADVANCE, []):
                 result = ack.result

@@ -264,6 +264,7 @@ class GameRunner:
             agent.link.keepalive = None if lockstep else self._keepalive
             self.supervisor.watch(agent.role, agent.link)
             self._sel.register(agent.link.fileno(), selectors.EVENT_READ)
+        self._fd_d, self._fd_a = defender.fileno(), intruder.fileno()
         self.attachments = list(attachments)
         for att in self.attachments:
             fd = att.fileno()
@@ -290,11 +291,21 @@ class GameRunner:
 
     # ----------------------------------------------------------------- time
     def _wait_any(self, timeout_s: float, *, until_position: bool = False) -> None:
-        """Wait until either link has data (or the timeout), then decode what is there on both."""
-        if timeout_s > 0 and not (self.d.link.has_pending or self.a.link.has_pending):
-            self._sel.select(timeout_s)
-        self.d.link.pump(until_position=until_position)
-        self.a.link.pump(until_position=until_position)
+        """Wait until either link has data (or the timeout), then decode what is there.
+
+        After a wait, only the links the selector found readable are read: a socket read that finds nothing
+        costs a system call and an exception, and the lockstep loop waits several times a tick.
+        """
+        d, a = self.d.link, self.a.link
+        if timeout_s > 0 and not (d.has_pending or a.has_pending):
+            ready = {key.fd for key, _ in self._sel.select(timeout_s)}
+            if self._fd_d in ready:
+                d.pump(until_position=until_position)
+            if self._fd_a in ready:
+                a.pump(until_position=until_position)
+        else:
+            d.pump(until_position=until_position)
+            a.pump(until_position=until_position)
         for att in self.attachments:
             att.poll()
 
@@ -307,7 +318,7 @@ class GameRunner:
         driver = self.driver
         assert driver is not None
         while driver.in_flight:  # the previous interval must be whole before time moves on
-            if not driver.poll():
+            if not driver.poll(read=False):
                 self._wait_any(0.005)
         self.stats.lockstep_repeats = driver.repeats
         driver.begin(self._dt_ms)
@@ -333,7 +344,7 @@ class GameRunner:
         while True:
             if fresh_states and fresh():
                 break
-            if driver.poll():
+            if driver.poll(read=False):
                 break
             # Poll without sleeping for a moment (a process woken from select decides on cold caches),
             # then block briefly.
