@@ -107,6 +107,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             f"p99 {result['decision_latency_us_p99']:.0f} us (newer state in -> setpoints out)"
         )
         print(f"game in lockstep: {result['game_realtime_factor']:.1f}x real time (median of 3 demo games)")
+        if "host_steal_pct" in result:
+            print(
+                f"machine meanwhile: {result['cpu_busy_pct']:.0f} % busy, {result['host_steal_pct']:.1f} % "
+                "stolen by the hypervisor (figures of a contended host are not the code's)"
+            )
     else:
         for key, value in result.items():
             print(f"{key}: {value:.4g}" if isinstance(value, float) else f"{key}: {value}")

@@ -10,7 +10,8 @@ minus its game's share (the lockstep game loop's wall time): start or reset of t
 arm, take-off and start procedure, first-order reference, the worker's own start. Reported per mode: the
 median and mean fixed cost, runs per minute, the sweep's wall time; top-level ``fixed_cost_s_per_run``
 and ``runs_per_min`` are the default's. ``--full`` also runs the full 22 x 3 scale sweep (default mode)
-and reports its wall time as ``full_sweep_wall_s``.
+and reports its wall time as ``full_sweep_wall_s``. Each sweep also says how contended the machine was
+(``host_steal_pct``, ``cpu_busy_pct``: mission/bench/host.py).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import time
 from dataclasses import replace
 from typing import Any
 
+from mission.bench.host import HostSampler
 from mission.experiments import scale
 from mission.experiments.cli import DEFAULT_WORKERS, run_specs
 from mission.experiments.store import ResultStore
@@ -37,7 +39,8 @@ def _sweep(radii: list[float], trials: int, *, workers: int, reuse: bool, label:
     with tempfile.TemporaryDirectory(prefix="perimeter-bench-") as tmp:
         store = ResultStore(tmp, "scale", "sim")
         t0 = time.monotonic()
-        ok, failed, interrupted = run_specs(specs, store, workers=workers, desc=label)
+        with HostSampler() as host:
+            ok, failed, interrupted = run_specs(specs, store, workers=workers, desc=label)
         wall_s = time.monotonic() - t0
         rows = store.rows()
     if failed or interrupted or ok != len(specs):
@@ -52,6 +55,7 @@ def _sweep(radii: list[float], trials: int, *, workers: int, reuse: bool, label:
         "fixed_cost_s_median": statistics.median(fixed),
         "game_wall_s_per_run": statistics.fmean(game),
         "game_realtime_factor_median": statistics.median(r["sim_realtime_factor"] for r in rows),
+        **(host.result or {}),  # how contended the machine was (mission/bench/host.py)
     }
 
 
