@@ -279,11 +279,16 @@ class VehicleServer:
                 self._send_peer(addr, peer, msgs)
 
     def _emit_due(self) -> None:
-        texts = self.protocol.announcements()
-        texts.extend(self.protocol.drain_statustexts())
+        protocol = self.protocol
+        texts = protocol.announcements()
+        if self.ap.statustexts:
+            texts.extend(protocol.drain_statustexts())
+        t_s = self.ap.t_s
         built: dict[int, mav.MAVLink_message | None] = {}
-        for addr, peer in list(self.peers.items()):
-            msgs = self.protocol.due_streams(peer.streams, built)
+        for addr, peer in self.peers.items():
+            if not texts and not peer.streams.any_due(t_s):
+                continue  # most ticks: nothing due on this link
+            msgs = protocol.due_streams(peer.streams, built)
             msgs.extend(texts)
             if msgs:
                 self._send_peer(addr, peer, msgs)
@@ -444,7 +449,7 @@ class VehicleServer:
         peer.burst = []
         self.clock.grant(adv.ticks)
         while self.clock.take():
-            self.tick()
+            self.clock.granted_ticks -= self.tick(fold_max=self.clock.granted_ticks)
             if self._stop:  # SIGINT/SIGTERM during a long advance: stop now, no ACK
                 self.clock.granted_ticks = 0
                 peer.burst = None
@@ -457,10 +462,19 @@ class VehicleServer:
             peer.last_burst = [*frames, *ack]
             peer.last_burst_target_ms = adv.target_ms
 
-    def tick(self) -> None:
-        """One autopilot tick, then the telemetry that came due."""
+    def tick(self, fold_max: int = 0) -> int:
+        """One autopilot tick, then the telemetry that came due; returns how many more ticks were folded in.
+
+        ``fold_max`` (lockstep, the ticks left in the advance): quiet ticks up to the next telemetry may
+        share the model call (``Autopilot.step``), bit for bit the same as ticking them one by one.
+        """
+        folded = 0
         try:
-            self.ap.step()
+            if fold_max > 0:
+                quiet_until_s = min((p.streams.next_due_s for p in self.peers.values()), default=math.inf)
+                folded = self.ap.step(fold_max, quiet_until_s) - 1
+            else:
+                self.ap.step()
         except Exception as exc:  # keep serving; the error is visible in the counters and a STATUSTEXT
             self.counters.tick_errors += 1
             if self.counters.tick_errors in (1, 10, 100, 1000):
@@ -469,6 +483,7 @@ class VehicleServer:
         self._emit_due()
         if not self.clock.lockstep:
             self._flush()  # lockstep: the interval's frames go out with its ACK
+        return folded
 
     def _drain_socket(self, budget: int = 512) -> None:
         for _ in range(budget):

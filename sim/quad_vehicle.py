@@ -24,7 +24,7 @@ import numpy as np
 
 from sim.control.quad import QuadController
 from sim.dynamics.airframe import QuadAirframe
-from sim.vehicle import FloatArray, IntArray, MotionRef, VehicleState, physics_steps
+from sim.vehicle import FloatArray, IntArray, Kinematics, MotionRef, VehicleState, physics_steps
 from sim.wind import WindConfig
 
 __all__ = ["QuadPlant", "QuadPlantFactory", "QuadVehicle"]
@@ -174,6 +174,16 @@ class QuadVehicle:
             st.extra["wind_east_mps"] = float(w[1])
             st.extra["wind_down_mps"] = float(w[2])
         return st
+
+    @property
+    def composable_steps(self) -> bool:
+        """Whether one ``step`` of n ticks is bit for bit n steps of one (the plant says; lockstep folding)."""
+        return bool(getattr(self._plant, "composable_steps", False))
+
+    def kinematics(self) -> Kinematics:
+        """Position, velocity and ground contact now: what ``state`` says of them, without the rest."""
+        c = self._plant.x[0:6].copy()
+        return Kinematics(c[0:3], c[3:6], bool(self._plant.on_ground))
 
     @property
     def reference(self) -> MotionRef:

@@ -49,6 +49,7 @@ from sim.rotation import quat_wxyz_from_yaw
 from sim.vehicle import (
     FloatArray,
     IntArray,
+    Kinematics,
     MotionRef,
     VehicleState,
     checked_limit,
@@ -103,6 +104,8 @@ class RoverModel:
     """A planar unicycle ground vehicle with its guidance (implements ``ResettableModel``)."""
 
     kind = "rover"
+    #: ``step`` of n ticks is bit for bit n steps of one: the kernel's state is all in its arrays
+    composable_steps = True
 
     def __init__(self, airframe: RoverAirframe, physics_hz: float = 1000.0, seed: int | None = None) -> None:
         """Build a rover from a validated airframe; ``physics_hz`` in [10, 100000] (Hz)."""
@@ -154,17 +157,27 @@ class RoverModel:
         """Sim time (s)."""
         return int(self._counter[0]) * self.physics_dt_s
 
+    @staticmethod
+    def _pos_vel(x: list[float]) -> tuple[FloatArray, FloatArray]:
+        v, yaw = x[R_V], x[R_YAW]
+        return np.array([x[R_N], x[R_E], 0.0]), np.array([v * math.cos(yaw), v * math.sin(yaw), 0.0])
+
+    def kinematics(self) -> Kinematics:
+        """Position, velocity and ground contact now: what ``state`` says of them, without the rest."""
+        return Kinematics(*self._pos_vel(self._x.tolist()), True)
+
     @property
     def state(self) -> VehicleState:
         """Ground-truth state at the current sim time (z = 0, level, on the ground)."""
-        x = self._x.tolist()  # one conversion instead of seven scalar reads: read every autopilot tick
+        x = self._x.tolist()  # one conversion instead of seven scalar reads
         yaw = x[R_YAW]
         v = x[R_V]
         speed_cmd, yaw_rate_cmd = self._cmd.tolist()
+        pos, vel = self._pos_vel(x)
         return VehicleState(
             t_s=self.t_s,
-            pos_ned_m=np.array([x[R_N], x[R_E], 0.0]),
-            vel_ned_mps=np.array([v * math.cos(yaw), v * math.sin(yaw), 0.0]),
+            pos_ned_m=pos,
+            vel_ned_mps=vel,
             acc_ned_mps2=np.array([x[R_ACC_N], x[R_ACC_E], 0.0]),
             quat_wxyz=quat_wxyz_from_yaw(yaw),
             omega_frd_radps=np.array([0.0, 0.0, x[R_R]]),

@@ -10,9 +10,10 @@ Attitude quaternions are scalar-first ``[w, x, y, z]`` rotating body FRD vectors
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +50,18 @@ class VehicleState:
     on_ground: bool
     armed: bool
     extra: dict[str, float] = field(default_factory=dict)  # e.g. thrust_n, rotor speeds, battery_v
+
+
+class Kinematics(NamedTuple):
+    """The part of :class:`VehicleState` the autopilot's own tick reads (its checks), cheap to take.
+
+    The same values as the model's ``state`` at that instant (copies). A model may offer
+    ``kinematics()``; the autopilot then builds the whole state only when something needs it (telemetry).
+    """
+
+    pos_ned_m: FloatArray  # (3,)
+    vel_ned_mps: FloatArray  # (3,)
+    on_ground: bool
 
 
 class VehicleModel(Protocol):
@@ -112,6 +125,7 @@ class ResettableModel(VehicleModel, Protocol):
         """
 
 
+@functools.lru_cache(maxsize=16)  # asked every autopilot tick, almost always with the same two values
 def physics_steps(dt_s: float, physics_dt_s: float) -> int:
     """``dt_s`` (s) as a whole number of physics steps of ``physics_dt_s`` (s); ValueError if it is not one."""
     n = round(dt_s / physics_dt_s)
@@ -126,7 +140,7 @@ def motion_vec3(ref: MotionRef, name: str) -> FloatArray | None:
     if v is None:
         return None
     a: FloatArray = np.asarray(v, dtype=np.float64).reshape(3)
-    if not np.all(np.isfinite(a)):
+    if not all(map(math.isfinite, a.tolist())):
         raise ValueError(f"command: MotionRef.{name} = {a!r} is not finite (use None for 'not given')")
     return a
 

@@ -30,12 +30,13 @@ from sim.autopilot.flavour import (
     MAV_SEVERITY_WARNING,
     Behaviour,
     FailsafeAction,
+    FenceConfig,
     Flavour,
     ModeSpec,
 )
 from sim.autopilot.params import ParamError, ParamTable
 from sim.rotation import yaw_of_quat_wxyz
-from sim.vehicle import MotionRef, VehicleModel, VehicleState
+from sim.vehicle import Kinematics, MotionRef, VehicleModel, VehicleState
 
 _T = TypeVar("_T")
 
@@ -53,6 +54,11 @@ MAV_LANDED_STATE_LANDING = 4
 _GROUND_IDLE = MotionRef(vel_ned_mps=np.array([0.0, 0.0, 0.3]))
 _REACHED_M = 0.15
 PREARM_REPORT_PERIOD_S = 30.0  # ArduPilot repeats a failing pre-arm check's text this often (disarmed)
+# Folding quiet ticks (lockstep, ``Autopilot.step``): a multicopter cannot reach the ground within the folded
+# ticks if it is higher than it could fall in that time at this downward acceleration (gravity plus drag in
+# the worst wind, 4 g: thrust never points down at the tilts the controller allows), plus a margin.
+FOLD_MAX_DOWN_ACCEL_MPS2 = 40.0
+FOLD_GROUND_MARGIN_M = 0.1
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,6 +75,16 @@ class _Target:
     ref: MotionRef
     t_s: float
     has_pos: bool
+
+
+@dataclass(frozen=True, slots=True)
+class _FailsafeParams:
+    """The parameters behind the failsafe checks of every tick, as of ``ParamTable.version``."""
+
+    version: int
+    setpoint_loss: tuple[float, FailsafeAction]
+    gcs_failsafe: tuple[int, float, FailsafeAction]
+    fence: FenceConfig
 
 
 class Autopilot:
@@ -122,6 +138,7 @@ class Autopilot:
         self.last_ref: MotionRef = _GROUND_IDLE
         self._state: VehicleState | None = None
         self._param_cache: dict[str, tuple[int, Any]] = {}
+        self._failsafe_cfg: _FailsafeParams | None = None
         self.push_model_params()
         self.model.command(self._ref)
 
@@ -137,6 +154,30 @@ class Autopilot:
         if self._state is None:
             self._state = self.model.state
         return self._state
+
+    def _failsafe_params(self) -> _FailsafeParams:
+        """What the tick's failsafe checks read of the parameters, derived again only when one has changed."""
+        cfg = self._failsafe_cfg
+        if cfg is None or cfg.version != self.params.version:
+            fl = self.flavour
+            cfg = self._failsafe_cfg = _FailsafeParams(
+                self.params.version,
+                self._derived(fl.setpoint_loss),
+                self._derived(fl.gcs_failsafe),
+                self._derived(fl.fence),
+            )
+        return cfg
+
+    def _tick_view(self) -> VehicleState | Kinematics:
+        """What the tick's own checks read: the state if it is built already, else the model's kinematics.
+
+        The whole state (attitude, battery, rotor speeds, ...) is then built only when telemetry or a
+        command needs it; the values the checks see are the same.
+        """
+        if self._state is not None:
+            return self._state
+        kinematics = getattr(self.model, "kinematics", None)
+        return self.state if kinematics is None else kinematics()
 
     def _derived(self, of_params: Callable[[ParamTable], _T]) -> _T:
         """``of_params(self.params)``, computed again only when a parameter has changed (read every tick)."""
@@ -487,8 +528,9 @@ class Autopilot:
             self._gcs_last_s = self.t_s
 
     # -- geometry helpers -------------------------------------------------------------------------------
-    def _outside_fence(self, pos_ned_m: np.ndarray) -> bool:
-        fence = self._derived(self.flavour.fence)
+    def _outside_fence(self, pos_ned_m: np.ndarray, fence: FenceConfig | None = None) -> bool:
+        if fence is None:
+            fence = self._derived(self.flavour.fence)
         if not fence.enabled:
             return False
         if fence.radius_m > 0 and math.hypot(float(pos_ned_m[0]), float(pos_ned_m[1])) > fence.radius_m:
@@ -547,9 +589,16 @@ class Autopilot:
         return False
 
     # -- the tick ---------------------------------------------------------------------------------------
-    def step(self) -> None:
-        """Run the autopilot logic at the current time, then advance the model by one tick."""
-        st = self.state
+    def step(self, fold_max: int = 0, quiet_until_s: float = math.inf) -> int:
+        """Run the autopilot logic at the current time, then advance the model by one tick (or more).
+
+        Returns the ticks taken: 1, or more when folding. Folding (lockstep, ``fold_max`` > 0): the next up to ``fold_max`` ticks go into the same model call
+        when the autopilot's logic would pass each of them without acting (see :meth:`_foldable`) and no
+        telemetry falls due before it (``quiet_until_s``: the earliest due time of every link's streams).
+        Only for a model whose steps compose (``composable_steps``: one step of n ticks is bit for bit n
+        steps of one), so the result is exactly that of ticking one by one, with less Python per tick.
+        """
+        st = self._tick_view()
         if not self.armed:
             self._report_prearm()
         if self.armed:
@@ -564,10 +613,72 @@ class Autopilot:
                 self.say(f"Target refused by vehicle: {exc}"[:50], MAV_SEVERITY_WARNING)
                 self._ref = self.last_ref
             self.last_ref = self._ref
+        n = 1
+        if fold_max > 0 and getattr(self.model, "composable_steps", False):
+            n += self._foldable(st, fold_max, quiet_until_s)
         self._state = None
-        self.model.step(self.tick_s)
+        self.model.step(self.tick_s * n)
         self._state = None
-        self.tick_index += 1
+        self.tick_index += n
+        return n
+
+    def _foldable(self, st: VehicleState | Kinematics, limit: int, quiet_until_s: float) -> int:
+        """How many of the next ``limit`` ticks this tick's model call may take along (see :meth:`step`).
+
+        Each tick is checked as :meth:`step` would run it: flying in the guided mode (armed, no take-off or
+        landing phase, no new reference, nothing queued to say, the estimator ready), no geofence (it
+        depends on the position at each tick), the ground out of reach (multicopter), no setpoint-loss or
+        guided-target timeout, no GCS failsafe change, and no telemetry due at the tick.
+        """
+        if (
+            not self.armed
+            or self.mode.behaviour is not Behaviour.GUIDED
+            or self._liftoff_pending
+            or self._takeoff_z is not None
+            or self._ref is not self.last_ref
+            or self.statustexts
+            or not self._was_ready
+        ):
+            return 0
+        cfg = self._failsafe_params()
+        if cfg.fence.enabled:
+            return 0
+        if self.kind == "quad":
+            if self.landed or self._ground_contact_s != 0.0:
+                return 0
+            horizon_s = limit * self.tick_s
+            fall_m = max(float(st.vel_ned_mps[2]), 0.0) * horizon_s
+            fall_m += 0.5 * FOLD_MAX_DOWN_ACCEL_MPS2 * horizon_s * horizon_s
+            if -float(st.pos_ned_m[2]) - fall_m <= FOLD_GROUND_MARGIN_M:
+                return 0
+        target = self._target
+        timeout_s, action = cfg.setpoint_loss
+        _gcs_id, gcs_timeout_s, gcs_action = cfg.gcs_failsafe
+        gcs_last_s = self._gcs_last_s
+        guided_timeout_s: float | None = None
+        n = 0
+        for i in range(1, limit + 1):
+            t = (self.tick_index + i) * self.tick_s  # as t_s reads at that tick
+            if not t + 1e-9 < quiet_until_s:  # (StreamSchedule.due's test) telemetry falls due
+                break
+            if target is not None:
+                age = t - target.t_s
+                if age > timeout_s and action is not FailsafeAction.NONE:
+                    break
+                if not target.has_pos and not self._target_timed_out:
+                    if guided_timeout_s is None:
+                        guided_timeout_s = self._derived(self.flavour.guided_timeout_s)
+                    if age > guided_timeout_s:
+                        break
+            gcs_lost = (
+                gcs_action is not FailsafeAction.NONE
+                and gcs_last_s is not None
+                and t - gcs_last_s > gcs_timeout_s
+            )
+            if gcs_lost != self._gcs_failsafe_active:
+                break
+            n = i
+        return n
 
     def _report_prearm(self) -> None:
         """ArduPilot repeats a failing pre-arm check every PREARM_REPORT_PERIOD_S while disarmed."""
@@ -585,7 +696,7 @@ class Autopilot:
         self._was_ready = True
         return True
 
-    def _land_detector(self, st: VehicleState) -> None:
+    def _land_detector(self, st: VehicleState | Kinematics) -> None:
         if self.kind != "quad":
             return
         t = self.t_s
@@ -610,12 +721,13 @@ class Autopilot:
         if t - self._landed_since_s >= delay:
             self._do_disarm(self.flavour.text_auto_disarm(after_landing))
 
-    def _failsafes(self, st: VehicleState) -> None:
+    def _failsafes(self, st: VehicleState | Kinematics) -> None:
         t = self.t_s
         fl = self.flavour
+        cfg = self._failsafe_params()
         if self.mode.behaviour is Behaviour.GUIDED and self._target is not None:
             age = t - self._target.t_s
-            timeout_s, action = self._derived(self.flavour.setpoint_loss)
+            timeout_s, action = cfg.setpoint_loss
             if age > timeout_s and action is not FailsafeAction.NONE:
                 self._failsafe_to(action, "Failsafe: offboard signal lost")
             elif (
@@ -626,7 +738,7 @@ class Autopilot:
                 self._target_timed_out = True
                 self._capture_hold()
                 self._update_ref_for_mode()
-        _gcs_id, gcs_timeout_s, gcs_action = self._derived(self.flavour.gcs_failsafe)
+        _gcs_id, gcs_timeout_s, gcs_action = cfg.gcs_failsafe
         gcs_lost = (
             gcs_action is not FailsafeAction.NONE
             and self._gcs_last_s is not None
@@ -644,9 +756,9 @@ class Autopilot:
             if self.failsafe == "GCS Failsafe":
                 self.failsafe = None
             self.say("GCS Failsafe Cleared")
-        fence = self._derived(self.flavour.fence)
+        fence = cfg.fence
         if fence.enabled and not (self.kind == "quad" and self.landed):
-            outside = self._outside_fence(st.pos_ned_m)
+            outside = self._outside_fence(st.pos_ned_m, fence)
             if outside and not self._fence_breached:
                 self._fence_breached = True
                 what = "radius" if math.hypot(*st.pos_ned_m[:2]) > fence.radius_m > 0 else "altitude"
@@ -663,7 +775,7 @@ class Autopilot:
                     self.failsafe = None
                 self.say("Fence breach cleared" if fl.name == "ardupilot" else "Geofence: back inside")
 
-    def _behaviour_tick(self, st: VehicleState) -> None:
+    def _behaviour_tick(self, st: VehicleState | Kinematics) -> None:
         pos = st.pos_ned_m
         if self._liftoff_pending:
             if self.t_s >= self._spool_until_s and self._ref is _GROUND_IDLE:
@@ -693,7 +805,7 @@ class Autopilot:
         vel = np.array([k * (self._hold_pos[0] - pos[0]), k * (self._hold_pos[1] - pos[1]), v_down])
         self._set_ref(MotionRef(vel_ned_mps=vel, yaw_rad=self._hold_yaw))
 
-    def _rtl_tick(self, st: VehicleState) -> None:
+    def _rtl_tick(self, st: VehicleState | Kinematics) -> None:
         pos = st.pos_ned_m
         if self.kind == "quad" and self.landed:
             return

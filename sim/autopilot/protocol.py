@@ -235,6 +235,15 @@ class StreamSchedule:
         iv = self.interval_s.get(msg_id)
         return -1 if iv is None else round(iv * 1e6)
 
+    @property
+    def next_due_s(self) -> float:
+        """The earliest due time of the schedule's streams (inf when none is streamed)."""
+        return self._earliest_s
+
+    def any_due(self, now_s: float) -> bool:
+        """Whether :meth:`due` would return anything at ``now_s`` (it has no effect when it would not)."""
+        return now_s + 1e-9 >= self._earliest_s
+
     def due(self, now_s: float) -> list[MsgId]:
         """Messages due at ``now_s`` (sorted by id, deterministic); advances their due times."""
         eps = 1e-9
@@ -276,6 +285,8 @@ class VehicleProtocol:
         self.rx_dropped = 0
         self.rx_bad_signature = 0
         self._build_map = self._builders()
+        self._geo_of: VehicleState | None = None  # the state whose geodetic position is in _geo
+        self._geo: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._rx_streams = self.streams
 
     def _st(self) -> VehicleState:
@@ -872,7 +883,15 @@ class VehicleProtocol:
         )
 
     def _geodetic(self) -> tuple[float, float, float]:
-        return self.origin.from_ned(self._st().pos_ned_m)
+        """The state's (lat, lon, alt), computed once per state.
+
+        GLOBAL_POSITION_INT, GPS_RAW_INT and VFR_HUD often fall due on one tick, and the ECEF -> geodetic
+        iteration is the dearest part of each.
+        """
+        st = self._st()
+        if st is not self._geo_of:
+            self._geo_of, self._geo = st, self.origin.from_ned(st.pos_ned_m)
+        return self._geo
 
     def _heading_cdeg(self) -> int:
         _, _, yaw = euler_of_quat_wxyz(self._st().quat_wxyz)

@@ -239,6 +239,10 @@ def native_run(
 class NativeQuadPlant:
     """The native rigid body (this module's kernels) behind :class:`sim.quad_vehicle.QuadPlant`."""
 
+    #: ``run(a + b)`` is bit for bit ``run(a)`` then ``run(b)``: every state the kernel carries is in its
+    #: arrays (the controller's phase in ``counter``, ground contact in ``out`` / ``ctl.block``)
+    composable_steps = True
+
     fdm_name = "native"
 
     def __init__(self, airframe: QuadAirframe, physics_hz: float, wind: WindConfig | None) -> None:
