@@ -592,11 +592,12 @@ class Autopilot:
     def step(self, fold_max: int = 0, quiet_until_s: float = math.inf) -> int:
         """Run the autopilot logic at the current time, then advance the model by one tick (or more).
 
-        Returns the ticks taken: 1, or more when folding. Folding (lockstep, ``fold_max`` > 0): the next up to ``fold_max`` ticks go into the same model call
-        when the autopilot's logic would pass each of them without acting (see :meth:`_foldable`) and no
-        telemetry falls due before it (``quiet_until_s``: the earliest due time of every link's streams).
-        Only for a model whose steps compose (``composable_steps``: one step of n ticks is bit for bit n
-        steps of one), so the result is exactly that of ticking one by one, with less Python per tick.
+        Returns the ticks taken: 1, or more when folding. Folding (lockstep, ``fold_max`` > 0): up to
+        ``fold_max`` more ticks go into the same model call when the autopilot's logic would pass each of
+        them without acting (see :meth:`_foldable`) and no telemetry falls due before it
+        (``quiet_until_s``: the earliest due time of every link's streams). Only for a model whose steps
+        compose (``composable_steps``: one step of n ticks is bit for bit n steps of one), so the result is
+        exactly that of ticking one by one, with less Python per tick.
         """
         st = self._tick_view()
         if not self.armed:
