@@ -263,8 +263,7 @@ class GameRunner:
             agent.link.on_statustext = self._on_statustext
             agent.link.keepalive = None if lockstep else self._keepalive
             self.supervisor.watch(agent.role, agent.link)
-            self._sel.register(agent.link.fileno(), selectors.EVENT_READ)
-        self._fd_d, self._fd_a = defender.fileno(), intruder.fileno()
+            self._sel.register(agent.link.fileno(), selectors.EVENT_READ, agent.link)
         self.attachments = list(attachments)
         for att in self.attachments:
             fd = att.fileno()
@@ -298,11 +297,10 @@ class GameRunner:
         """
         d, a = self.d.link, self.a.link
         if timeout_s > 0 and not (d.has_pending or a.has_pending):
-            ready = {key.fd for key, _ in self._sel.select(timeout_s)}
-            if self._fd_d in ready:
-                d.pump(until_position=until_position)
-            if self._fd_a in ready:
-                a.pump(until_position=until_position)
+            ready = {id(key.data) for key, _ in self._sel.select(timeout_s)}
+            for link in (d, a):  # (in this order, as always: a .tlog's frames stay in the same order)
+                if id(link) in ready:
+                    link.pump(until_position=until_position)
         else:
             d.pump(until_position=until_position)
             a.pump(until_position=until_position)

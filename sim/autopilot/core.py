@@ -652,34 +652,46 @@ class Autopilot:
             fall_m += 0.5 * FOLD_MAX_DOWN_ACCEL_MPS2 * horizon_s * horizon_s
             if -float(st.pos_ned_m[2]) - fall_m <= FOLD_GROUND_MARGIN_M:
                 return 0
-        target = self._target
-        timeout_s, action = cfg.setpoint_loss
-        _gcs_id, gcs_timeout_s, gcs_action = cfg.gcs_failsafe
-        gcs_last_s = self._gcs_last_s
-        guided_timeout_s: float | None = None
         n = 0
         for i in range(1, limit + 1):
             t = (self.tick_index + i) * self.tick_s  # as t_s reads at that tick
             if not t + 1e-9 < quiet_until_s:  # (StreamSchedule.due's test) telemetry falls due
                 break
-            if target is not None:
-                age = t - target.t_s
-                if age > timeout_s and action is not FailsafeAction.NONE:
-                    break
-                if not target.has_pos and not self._target_timed_out:
-                    if guided_timeout_s is None:
-                        guided_timeout_s = self._derived(self.flavour.guided_timeout_s)
-                    if age > guided_timeout_s:
-                        break
-            gcs_lost = (
-                gcs_action is not FailsafeAction.NONE
-                and gcs_last_s is not None
-                and t - gcs_last_s > gcs_timeout_s
-            )
-            if gcs_lost != self._gcs_failsafe_active:
+            if self._target is not None and self._target_expiry(t, cfg) is not None:
+                break
+            if self._gcs_lost(t, cfg) != self._gcs_failsafe_active:
                 break
             n = i
         return n
+
+    def _target_expiry(self, t: float, cfg: _FailsafeParams) -> str | None:
+        """Which timeout of the guided target acts at ``t`` (the tick's check and the folding's share it).
+
+        ``"setpoint_loss"`` (the flavour's failsafe), ``"guided_timeout"`` (a velocity-only target ends), or
+        None. Only while there is a target.
+        """
+        target = self._target
+        assert target is not None
+        age = t - target.t_s
+        timeout_s, action = cfg.setpoint_loss
+        if age > timeout_s and action is not FailsafeAction.NONE:
+            return "setpoint_loss"
+        if (
+            not target.has_pos
+            and not self._target_timed_out
+            and age > self._derived(self.flavour.guided_timeout_s)
+        ):
+            return "guided_timeout"
+        return None
+
+    def _gcs_lost(self, t: float, cfg: _FailsafeParams) -> bool:
+        """Whether the GCS failsafe's condition holds at ``t`` (its heartbeats older than the timeout)."""
+        _gcs_id, gcs_timeout_s, gcs_action = cfg.gcs_failsafe
+        return (
+            gcs_action is not FailsafeAction.NONE
+            and self._gcs_last_s is not None
+            and (t - self._gcs_last_s > gcs_timeout_s)
+        )
 
     def _report_prearm(self) -> None:
         """ArduPilot repeats a failing pre-arm check every PREARM_REPORT_PERIOD_S while disarmed."""
@@ -727,24 +739,15 @@ class Autopilot:
         fl = self.flavour
         cfg = self._failsafe_params()
         if self.mode.behaviour is Behaviour.GUIDED and self._target is not None:
-            age = t - self._target.t_s
-            timeout_s, action = cfg.setpoint_loss
-            if age > timeout_s and action is not FailsafeAction.NONE:
-                self._failsafe_to(action, "Failsafe: offboard signal lost")
-            elif (
-                not self._target.has_pos
-                and not self._target_timed_out
-                and age > self._derived(self.flavour.guided_timeout_s)
-            ):
+            expiry = self._target_expiry(t, cfg)
+            if expiry == "setpoint_loss":
+                self._failsafe_to(cfg.setpoint_loss[1], "Failsafe: offboard signal lost")
+            elif expiry == "guided_timeout":
                 self._target_timed_out = True
                 self._capture_hold()
                 self._update_ref_for_mode()
-        _gcs_id, gcs_timeout_s, gcs_action = cfg.gcs_failsafe
-        gcs_lost = (
-            gcs_action is not FailsafeAction.NONE
-            and self._gcs_last_s is not None
-            and t - self._gcs_last_s > gcs_timeout_s
-        )
+        gcs_action = cfg.gcs_failsafe[2]
+        gcs_lost = self._gcs_lost(t, cfg)
         if gcs_lost and not self._gcs_failsafe_active:
             self._gcs_failsafe_active = True  # once per loss, as ArduPilot does
             if self.kind == "quad" and self.landed:

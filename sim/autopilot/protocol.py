@@ -247,7 +247,7 @@ class StreamSchedule:
     def due(self, now_s: float) -> list[MsgId]:
         """Messages due at ``now_s`` (sorted by id, deterministic); advances their due times."""
         eps = 1e-9
-        if now_s + eps < self._earliest_s:
+        if not self.any_due(now_s):
             return []  # most ticks: nothing due (the earliest due time is kept, not searched for)
         out = []
         next_due = self._next_due_s
