@@ -11,6 +11,8 @@ operations:
   handed to pymavlink's own parser from that byte on, so the result is the same message for message.
 - :func:`pack`: one message to one frame (MAVLink 2, unsigned) with a per-message plan; with signing it is
   pymavlink's ``pack``.
+- :class:`FrameEncoder`: the frame of one message type straight from its field values, without a message
+  object, for the sends of every lockstep tick (the advance and the position target).
 
 The equivalence with pymavlink (same messages, same bytes) is checked by tests/unit/test_mavcodec.py.
 """
@@ -23,7 +25,7 @@ from typing import Any
 
 from perimeter_mav.mavwire import mavlink2 as M
 
-__all__ = ["FastMAVLink", "pack"]
+__all__ = ["FastMAVLink", "FrameEncoder", "pack"]
 
 _mcrf4xx = M.mcrf4xx  # fastcrc's C implementation of the X.25 CRC (None if fastcrc is missing)
 _HEADER_V2 = struct.Struct("<BBBBBBBHB")
@@ -169,3 +171,44 @@ def pack(msg: Any, mav: Any) -> bytes:
     msg._msgbuf = bytearray(frame)
     msg._crc = crc
     return frame
+
+
+class FrameEncoder:
+    """Frames of one message type (numbers only) from its field values in wire order, without a message.
+
+    The same bytes as ``pack(cls(*fields), mav)`` (tests/unit/test_mavcodec.py) at a third of its cost:
+    pymavlink's message object, its header object and two buffer copies are skipped. Unsigned MAVLink 2
+    only: where :meth:`usable` is False (signing on), build the message and use :func:`pack`. The caller
+    advances ``mav.seq``. ``wire`` is the field order on the wire (pymavlink's ``ordered_fieldnames``:
+    largest types first), not the declaration order of the ``*_encode`` functions.
+    """
+
+    __slots__ = ("_crc_extra", "_id_hi", "_id_lo", "_order", "_pack", "cls", "wire")
+
+    def __init__(self, cls: Any) -> None:
+        if sum(cls.lengths) != len(cls.lengths) or "char" in cls.fieldtypes:
+            raise ValueError(f"{cls.msgname}: array and string fields are not supported by FrameEncoder")
+        self.cls = cls
+        self.wire: tuple[str, ...] = tuple(cls.ordered_fieldnames)
+        self._order = tuple(cls.orders)  # wire slot of each field in declaration order
+        self._pack = cls.unpacker.pack
+        self._crc_extra = bytes((cls.crc_extra,))
+        self._id_lo, self._id_hi = cls.id & 0xFFFF, cls.id >> 16
+
+    @staticmethod
+    def usable(mav: Any) -> bool:
+        """Whether frames for ``mav`` can be made here (unsigned, the C CRC present)."""
+        return _mcrf4xx is not None and not mav.signing.sign_outgoing
+
+    def frame(self, mav: Any, *wire_values: Any) -> bytes:
+        """The frame of the message with these field values (wire order), numbered ``mav.seq``."""
+        payload = self._pack(*wire_values)
+        body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncates trailing zeros (keeps one byte)
+        header = _HEADER_V2.pack(
+            _STX_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, self._id_lo, self._id_hi
+        )
+        return header + body + _CRC.pack(_mcrf4xx(header[1:] + body + self._crc_extra, 0xFFFF))
+
+    def message(self, wire_values: tuple[Any, ...]) -> Any:
+        """The pymavlink message with these field values (wire order): for a resend, or a signed link."""
+        return self.cls(*[wire_values[o] for o in self._order])

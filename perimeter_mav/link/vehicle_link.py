@@ -44,7 +44,7 @@ from perimeter_mav.link.errors import (
     SigningError,
 )
 from perimeter_mav.link.frames import origin_of_local_frame
-from perimeter_mav.mavcodec import FastMAVLink
+from perimeter_mav.mavcodec import FastMAVLink, FrameEncoder
 from perimeter_mav.mavcodec import pack as pack_frame
 from perimeter_mav.mavwire import (
     ARDUCOPTER_MODES,
@@ -69,6 +69,11 @@ IGNORE_VEL = 0b111 << 3
 IGNORE_POS = 0b111
 IGNORE_YAW = 1 << 10
 IGNORE_YAW_RATE = 1 << 11
+
+# The messages of every lockstep tick, framed without a message object (mavcodec.FrameEncoder)
+_COMMAND_LONG = FrameEncoder(M.MAVLink_command_long_message)
+_LOCAL_TARGET = FrameEncoder(M.MAVLink_set_position_target_local_ned_message)
+_GLOBAL_TARGET = FrameEncoder(M.MAVLink_set_position_target_global_int_message)
 
 
 # ArduPilot's stream groups (REQUEST_DATA_STREAM) for the messages a game needs
@@ -265,9 +270,10 @@ class VehicleLink:
         #: LockstepDriver; every other message is sent at once, behind them)
         self.defer_setpoints = False
         self._outbox: list[bytes] = []
-        #: ``time_boot_ms`` stamp of the newest position target sent and the message itself (lockstep)
+        #: ``time_boot_ms`` stamp of the newest position target sent, and the target (its encoder and its
+        #: field values in wire order: sent again if a lockstep vehicle says it never arrived)
         self.setpoint_stamp_ms = 0
-        self.last_setpoint: Message | None = None
+        self._last_setpoint: tuple[FrameEncoder, tuple[Any, ...]] | None = None
         self.rx_frames = 0  # frames accepted from the autopilot component
         self.seq_rx_index: dict[int, int] = {}  # sequence number -> rx_frames index of its last arrival
         self._seen_seq: collections.deque[int] = collections.deque(maxlen=SEQ_WINDOW)
@@ -303,7 +309,16 @@ class VehicleLink:
         same datagram (the lockstep driver's advance carries the tick's position target that way: one
         datagram, one wake-up of the vehicle, instead of two).
         """
-        buf = pack_frame(msg, self.mav)
+        return self._send_frame(pack_frame(msg, self.mav), defer)
+
+    def _send_encoded(self, enc: FrameEncoder, wire: tuple[Any, ...], *, defer: bool = False) -> float:
+        """``send`` of the message with these field values (wire order), framed without a message object."""
+        if enc.usable(self.mav):
+            return self._send_frame(enc.frame(self.mav, *wire), defer)
+        return self.send(enc.message(wire), defer=defer)  # a signed link: pymavlink signs it
+
+    def _send_frame(self, buf: bytes, defer: bool) -> float:
+        """Send (or, with ``defer``, keep) one frame numbered with ``mav.seq``; the number moves on."""
         self.mav.seq = (self.mav.seq + 1) % 256
         self.counters.tx_messages += 1
         if self.taps:
@@ -481,9 +496,10 @@ class VehicleLink:
         elif mtype == "COMMAND_ACK":
             self.acks.setdefault(msg.command, []).append(msg)
         elif mtype == "ATTITUDE_QUATERNION":
-            q = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=np.float64)
-            if np.all(np.isfinite(q)) and abs(float(np.dot(q, q)) - 1.0) < 0.1:
-                self.attitude_q = q
+            q1, q2, q3, q4 = msg.q1, msg.q2, msg.q3, msg.q4
+            norm2 = q1 * q1 + q2 * q2 + q3 * q3 + q4 * q4  # (NaN or inf if any part is: refused below)
+            if abs(norm2 - 1.0) < 0.1:
+                self.attitude_q = np.array([q1, q2, q3, q4], dtype=np.float64)
             else:
                 self.counters.rx_bad += 1
         elif mtype == "GLOBAL_POSITION_INT":
@@ -541,8 +557,16 @@ class VehicleLink:
 
     def _on_local_position(self, msg: Message, now: float) -> None:
         t = msg.time_boot_ms / 1000.0
-        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
-        if not all(math.isfinite(v) and abs(v) < MAX_ABS_VALUE for v in values):
+        x, y, z, vx, vy, vz = msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz
+        # (abs(NaN) < ... is False: a NaN fails the test as an infinity does)
+        if not (
+            abs(x) < MAX_ABS_VALUE
+            and abs(y) < MAX_ABS_VALUE
+            and abs(z) < MAX_ABS_VALUE
+            and abs(vx) < MAX_ABS_VALUE
+            and abs(vy) < MAX_ABS_VALUE
+            and abs(vz) < MAX_ABS_VALUE
+        ):
             self.counters.rx_bad += 1  # a position no estimator reports: dropped, never steered on
             return
         newest = self.local
@@ -552,8 +576,8 @@ class VehicleLink:
         self._local_seq += 1
         state = LocalState(
             t,
-            np.array([msg.x, msg.y, msg.z], dtype=np.float64),
-            np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64),
+            np.array([x, y, z], dtype=np.float64),
+            np.array([vx, vy, vz], dtype=np.float64),
             now,
             self._local_seq,
         )
@@ -908,21 +932,9 @@ class VehicleLink:
         Carries the stamp of the last position target sent, so the vehicle refuses to move on without it.
         """
         sysid, compid = self.target
-        self.send(
-            self.mav.command_long_encode(
-                sysid,
-                compid,
-                MAV_CMD_LOCKSTEP_ADVANCE,
-                attempt % 256,
-                target_ms / 1000.0,
-                float(target_ms),
-                1.0,
-                float(self.setpoint_stamp_ms % STAMP_MOD),
-                0,
-                0,
-                0,
-            )
-        )
+        stamp = float(self.setpoint_stamp_ms % STAMP_MOD)
+        params = (target_ms / 1000.0, float(target_ms), 1.0, stamp, 0.0, 0.0, 0.0)
+        self._send_encoded(_COMMAND_LONG, (*params, MAV_CMD_LOCKSTEP_ADVANCE, sysid, compid, attempt % 256))
 
     def advance_done(self) -> bool:
         """True once the ACK of the last advance arrived (all of the interval's telemetry is in)."""
@@ -930,8 +942,8 @@ class VehicleLink:
 
     def resend_last_setpoint(self) -> None:
         """Send the last position target again (same stamp; re-encoded, so a signed link accepts it)."""
-        if self.last_setpoint is not None:
-            self.send(self.last_setpoint)
+        if self._last_setpoint is not None:
+            self._send_encoded(*self._last_setpoint)
 
     # ----------------------------------------------------------------- setpoints
     def _next_stamp(self) -> int:
@@ -957,12 +969,8 @@ class VehicleLink:
         if yaw_rad is None:
             mask |= IGNORE_YAW
         sysid, compid = self.target
-        msg = self.mav.set_position_target_local_ned_encode(
+        wire = (
             self._next_stamp(),
-            sysid,
-            compid,
-            M.MAV_FRAME_LOCAL_NED,
-            mask,
             float(pos[0]),
             float(pos[1]),
             float(pos[2]),
@@ -974,9 +982,13 @@ class VehicleLink:
             0.0,
             0.0 if yaw_rad is None else float(yaw_rad),
             0.0,
+            mask,
+            sysid,
+            compid,
+            M.MAV_FRAME_LOCAL_NED,
         )
-        self.last_setpoint = msg
-        return self.send(msg, defer=self.defer_setpoints)
+        self._last_setpoint = (_LOCAL_TARGET, wire)
+        return self._send_encoded(_LOCAL_TARGET, wire, defer=self.defer_setpoints)
 
     def send_global_setpoint(
         self, lat_deg: float, lon_deg: float, alt_m: float, vel_ned_mps: FloatArray | None = None
@@ -987,12 +999,8 @@ class VehicleLink:
         if vel_ned_mps is None:
             mask |= IGNORE_VEL
         sysid, compid = self.target
-        msg = self.mav.set_position_target_global_int_encode(
+        wire = (
             self._next_stamp(),
-            sysid,
-            compid,
-            M.MAV_FRAME_GLOBAL_INT,
-            mask,
             round(lat_deg * 1e7),
             round(lon_deg * 1e7),
             float(alt_m),
@@ -1004,6 +1012,10 @@ class VehicleLink:
             0.0,
             0.0,
             0.0,
+            mask,
+            sysid,
+            compid,
+            M.MAV_FRAME_GLOBAL_INT,
         )
-        self.last_setpoint = msg
-        return self.send(msg, defer=self.defer_setpoints)
+        self._last_setpoint = (_GLOBAL_TARGET, wire)
+        return self._send_encoded(_GLOBAL_TARGET, wire, defer=self.defer_setpoints)

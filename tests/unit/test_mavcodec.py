@@ -3,7 +3,8 @@
 Every message class of the dialect, with random field values, is packed by both (same bytes, same header
 fields on the message) and parsed back by both (same message, field for field, and the same header); and
 datagrams of several frames with garbage, cut frames and bad CRCs in between give the same list of
-messages and BAD_DATA entries from both parsers.
+messages and BAD_DATA entries from both parsers. FrameEncoder (a frame from field values, no message
+object) gives pymavlink's frame for every message class without arrays or strings.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from perimeter_mav.mavcodec import FastMAVLink, pack
+from perimeter_mav.mavcodec import FastMAVLink, FrameEncoder, pack
 from perimeter_mav.mavwire import mavlink2 as M
 
 CLASSES = sorted(M.mavlink_map.values(), key=lambda c: c.id)
@@ -91,6 +92,33 @@ def test_pack_gives_pymavlinks_frame(msg: object, seq: int) -> None:
     ours = pack(msg, _codec(seq))
     assert ours == theirs
     assert vars(msg.get_header()) == header_theirs and bytes(msg.get_msgbuf()) == theirs
+
+
+@settings(max_examples=250, deadline=None)
+@given(msg=messages(), seq=st.integers(0, 255))
+def test_frame_encoder_gives_pymavlinks_frame(msg: object, seq: int) -> None:
+    cls = type(msg)
+    if sum(cls.lengths) != len(cls.lengths) or "char" in cls.fieldtypes:
+        with pytest.raises(ValueError, match="array and string fields"):
+            FrameEncoder(cls)
+        return
+    enc = FrameEncoder(cls)
+    wire = tuple(getattr(msg, name) for name in enc.wire)
+    try:
+        theirs = bytes(msg.pack(_codec(seq)))
+    except (struct.error, OverflowError):
+        with pytest.raises((struct.error, OverflowError)):
+            enc.frame(_codec(seq), *wire)
+        return
+    assert enc.usable(_codec(seq))
+    assert enc.frame(_codec(seq), *wire) == theirs
+    assert bytes(enc.message(wire).pack(_codec(seq))) == theirs  # and back to the same message
+
+
+def test_frame_encoder_is_not_for_a_signed_link() -> None:
+    tx = _codec()
+    tx.signing.secret_key, tx.signing.sign_outgoing = bytes(range(32)), True
+    assert not FrameEncoder.usable(tx)
 
 
 @settings(max_examples=250, deadline=None)
