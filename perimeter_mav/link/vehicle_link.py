@@ -450,8 +450,10 @@ class VehicleLink:
 
     def _handle(self, msg: Message) -> int:
         """Keep what one decoded message says; returns 1 if it was the vehicle's and used, else 0."""
-        mtype = msg.get_type()
-        src = msg.get_srcSystem(), msg.get_srcComponent()
+        mtype = msg._type  # (get_type(), get_srcSystem() ... read these: the attributes save the calls)
+        header = msg._header
+        src = header.srcSystem, header.srcComponent
+        hb = self.heartbeat
         if mtype == "HEARTBEAT":
             if msg.type == M.MAV_TYPE_GCS or msg.autopilot == M.MAV_AUTOPILOT_INVALID:
                 return 0
@@ -459,15 +461,14 @@ class VehicleLink:
                 return 0
             if self.want_compid is not None and src[1] != self.want_compid:
                 return 0
-            if self.heartbeat is not None and src != (self.heartbeat.sysid, self.heartbeat.compid):
+            if hb is not None and src != (hb.sysid, hb.compid):
                 return 0
-        if self.heartbeat is not None and src[0] != self.heartbeat.sysid:
+        if hb is not None and src[0] != hb.sysid:
             return 0
-        header = getattr(msg, "_header", None)
-        if header is not None and header.incompat_flags & M.MAVLINK_IFLAG_SIGNED:
+        if header.incompat_flags & M.MAVLINK_IFLAG_SIGNED:
             self.counters.rx_signed += 1
-        if self.heartbeat is not None and src[1] == self.heartbeat.compid:
-            seq = msg.get_seq()
+        if hb is not None and src[1] == hb.compid:
+            seq = header.seq
             if self.dedupe:
                 if seq in self._seen_seq:
                     self.counters.rx_duplicate += 1

@@ -329,13 +329,17 @@ class GameRunner:
         if not self._begun:
             self._lockstep_begin()
         self._begun = False
-        links = (self.d.link, self.a.link)
-        targets = [driver.pending_target_ms(lk) or 0 for lk in links]
+        d, a = self.d.link, self.a.link
+        targets = [driver.pending_target_ms(d) or 0, driver.pending_target_ms(a) or 0]
+        t_d, t_a = targets[0] - 0.5, targets[1] - 0.5  # ms: a state stamped at the end of the period
 
         def fresh() -> bool:
-            return all(
-                lk.local is not None and lk.local.t_vehicle_s * 1000.0 >= t - 0.5
-                for lk, t in zip(links, targets, strict=True)
+            ld, la = d.local, a.local
+            return (
+                ld is not None
+                and la is not None
+                and ld.t_vehicle_s * 1000.0 >= t_d
+                and la.t_vehicle_s * 1000.0 >= t_a
             )
 
         spin_until = time.monotonic() + self.spin_s
@@ -795,7 +799,8 @@ class GameRunner:
             pd = self.pos_g(self.d)
             pa = self.pos_g(self.a)
             # --- terminal events (interpolated between ticks for the exact instant)
-            verdict = detector.check(t, pd, np.array([pa[0], pa[1], 0.0]))
+            pa_ground = np.array([pa[0], pa[1], 0.0])
+            verdict = detector.check(t, pd, pa_ground)
             if verdict.base_reached is not None:
                 self._event(f"defender reached the base at t = {verdict.base_reached.t_s:.2f} s")
             rec = verdict.terminal
@@ -809,7 +814,7 @@ class GameRunner:
                 return rec, detector.base_record
             # --- decide and command (on the newest states there are: a stale one is the degraded case)
             t_decide = time.monotonic()
-            t_sent, dcmd, acmd, d_pos, a_pos = self.decide_and_send(t, pd, pa)
+            t_sent, dcmd, acmd, d_pos, a_pos = self.decide_and_send(t, pd, pa, pa_ground)
             t_decided = time.monotonic()
             if self.lockstep:  # the targets leave with the next period's advance: ask for it now
                 t_sent = self._lockstep_begin()
@@ -857,12 +862,16 @@ class GameRunner:
         return (time.monotonic() - local.rx_mono_s) * self._rate
 
     def decide_and_send(
-        self, t: float, pd: FloatArray, pa: FloatArray
+        self, t: float, pd: FloatArray, pa: FloatArray, pa_ground: FloatArray | None = None
     ) -> tuple[float, Command, Command, FloatArray, FloatArray]:
-        """One decision of both players on the paired states, and the setpoints sent (returns send time)."""
+        """One decision of both players on the paired states, and the setpoints sent (returns send time).
+
+        ``pa_ground``: the intruder's position on the ground (z = 0), if the caller has it already.
+        """
         s = self.s
         R = s.R_m
-        pa_ground = np.array([pa[0], pa[1], 0.0])
+        if pa_ground is None:
+            pa_ground = np.array([pa[0], pa[1], 0.0])
         vd, va = self._vel_g(self.d), self._vel_g(self.a)
         if va is not None:
             va[2] = 0.0
