@@ -202,7 +202,7 @@ class FrameEncoder:
 
     def frame(self, mav: Any, *wire_values: Any) -> bytes:
         """The frame of the message with these field values (wire order), numbered ``mav.seq``."""
-        payload = self._pack(*wire_values)
+        payload: bytes = self._pack(*wire_values)
         body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncates trailing zeros (keeps one byte)
         header = _HEADER_V2.pack(
             _STX_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, self._id_lo, self._id_hi

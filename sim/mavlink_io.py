@@ -281,8 +281,7 @@ class VehicleServer:
     def _emit_due(self) -> None:
         protocol = self.protocol
         texts = protocol.announcements()
-        if self.ap.statustexts:
-            texts.extend(protocol.drain_statustexts())
+        texts.extend(protocol.drain_statustexts())
         t_s = self.ap.t_s
         built: dict[int, mav.MAVLink_message | None] = {}
         for addr, peer in self.peers.items():
@@ -465,14 +464,16 @@ class VehicleServer:
     def tick(self, fold_max: int = 0) -> int:
         """One autopilot tick, then the telemetry that came due; returns how many more ticks were folded in.
 
-        ``fold_max`` (lockstep, the ticks left in the advance): quiet ticks up to the next telemetry may
-        share the model call (``Autopilot.step``), bit for bit the same as ticking them one by one.
+        ``fold_max`` (lockstep, the ticks left in the advance): quiet ticks before any link's next telemetry
+        may share the model call (``Autopilot.step``), bit for bit the same as ticking them one by one.
         """
         folded = 0
         try:
             if fold_max > 0:
-                quiet_until_s = min((p.streams.next_due_s for p in self.peers.values()), default=math.inf)
-                folded = self.ap.step(fold_max, quiet_until_s) - 1
+                ap = self.ap
+                for p in self.peers.values():  # no folding over a tick at which a link's telemetry falls due
+                    fold_max = p.streams.quiet_ticks(ap.tick_index, ap.tick_s, fold_max)
+                folded = ap.step(fold_max) - 1
             else:
                 self.ap.step()
         except Exception as exc:  # keep serving; the error is visible in the counters and a STATUSTEXT

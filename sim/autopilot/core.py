@@ -589,13 +589,13 @@ class Autopilot:
         return False
 
     # -- the tick ---------------------------------------------------------------------------------------
-    def step(self, fold_max: int = 0, quiet_until_s: float = math.inf) -> int:
+    def step(self, fold_max: int = 0) -> int:
         """Run the autopilot logic at the current time, then advance the model by one tick (or more).
 
         Returns the ticks taken: 1, or more when folding. Folding (lockstep, ``fold_max`` > 0): up to
         ``fold_max`` more ticks go into the same model call when the autopilot's logic would pass each of
-        them without acting (see :meth:`_foldable`) and no telemetry falls due before it
-        (``quiet_until_s``: the earliest due time of every link's streams). Only for a model whose steps
+        them without acting (see :meth:`_foldable`); the caller bounds ``fold_max`` by the ticks before any
+        telemetry falls due (``StreamSchedule.quiet_ticks``). Only for a model whose steps
         compose (``composable_steps``: one step of n ticks is bit for bit n steps of one), so the result is
         exactly that of ticking one by one, with less Python per tick.
         """
@@ -616,20 +616,20 @@ class Autopilot:
             self.last_ref = self._ref
         n = 1
         if fold_max > 0 and getattr(self.model, "composable_steps", False):
-            n += self._foldable(st, fold_max, quiet_until_s)
+            n += self._foldable(st, fold_max)
         self._state = None
         self.model.step(self.tick_s * n)
         self._state = None
         self.tick_index += n
         return n
 
-    def _foldable(self, st: VehicleState | Kinematics, limit: int, quiet_until_s: float) -> int:
+    def _foldable(self, st: VehicleState | Kinematics, limit: int) -> int:
         """How many of the next ``limit`` ticks this tick's model call may take along (see :meth:`step`).
 
         Each tick is checked as :meth:`step` would run it: flying in the guided mode (armed, no take-off or
         landing phase, no new reference, nothing queued to say, the estimator ready), no geofence (it
         depends on the position at each tick), the ground out of reach (multicopter), no setpoint-loss or
-        guided-target timeout, no GCS failsafe change, and no telemetry due at the tick.
+        guided-target timeout, and no GCS failsafe change (no telemetry due: the caller's ``limit``).
         """
         if (
             not self.armed
@@ -655,8 +655,6 @@ class Autopilot:
         n = 0
         for i in range(1, limit + 1):
             t = (self.tick_index + i) * self.tick_s  # as t_s reads at that tick
-            if not t + 1e-9 < quiet_until_s:  # (StreamSchedule.due's test) telemetry falls due
-                break
             if self._target is not None and self._target_expiry(t, cfg) is not None:
                 break
             if self._gcs_lost(t, cfg) != self._gcs_failsafe_active:

@@ -244,6 +244,18 @@ class StreamSchedule:
         """Whether :meth:`due` would return anything at ``now_s`` (it has no effect when it would not)."""
         return now_s + 1e-9 >= self._earliest_s
 
+    def quiet_ticks(self, tick_index: int, tick_s: float, limit: int) -> int:
+        """How many of the next ``limit`` ticks come before any stream falls due (lockstep tick folding).
+
+        Tick ``tick_index + i`` is at ``(tick_index + i) * tick_s``, as the autopilot's clock reads it then.
+        """
+        n = 0
+        for i in range(1, limit + 1):
+            if self.any_due((tick_index + i) * tick_s):
+                break
+            n = i
+        return n
+
     def due(self, now_s: float) -> list[MsgId]:
         """Messages due at ``now_s`` (sorted by id, deterministic); advances their due times."""
         eps = 1e-9
@@ -311,6 +323,8 @@ class VehicleProtocol:
 
     def drain_statustexts(self) -> list[mav.MAVLink_message]:
         """STATUSTEXT messages queued by the autopilot since the last call."""
+        if not self.ap.statustexts:
+            return []  # (most ticks)
         out = [
             mav.MAVLink_statustext_message(sev, text.encode("ascii", "replace")[:50])
             for sev, text in self.ap.statustexts

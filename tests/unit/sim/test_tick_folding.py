@@ -101,7 +101,7 @@ def _fly(kind: str, autopilot: str, *, fold: bool) -> tuple[list[bytes], np.ndar
         while left > 0:
             left -= 1
             if fold:
-                n = ap.step(left, proto.streams.next_due_s)
+                n = ap.step(proto.streams.quiet_ticks(ap.tick_index, ap.tick_s, left))  # as the server
                 folded += n - 1
                 left -= n - 1
             else:
@@ -142,5 +142,5 @@ def test_only_a_model_whose_steps_compose_is_folded(
     proto.announcements()  # home and origin announced (the estimator became ready): as the server does
     proto.drain_statustexts()
     assert ap.armed and ap.mode.name == "GUIDED"
-    taken = [ap.step(4, math.inf) for _ in range(100)]
+    taken = [ap.step(4) for _ in range(100)]
     assert set(taken) == ({5} if composable else {1})
