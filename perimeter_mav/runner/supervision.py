@@ -40,6 +40,9 @@ class Supervisor:
     def __init__(self) -> None:
         self._expect: dict[str, Expectation] = {}
         self._links: dict[str, VehicleLink] = {}
+        # the heartbeat each vehicle last passed with (the runner checks every tick, heartbeats come at a
+        # few Hz: the same heartbeat against the same expectation passes again); any expect() forgets it
+        self._passed: dict[str, object] = {}
 
     def watch(self, role: str, link: VehicleLink) -> None:
         """Start watching ``link`` as ``role`` (nothing is expected until :meth:`expect`)."""
@@ -49,6 +52,7 @@ class Supervisor:
     def expect(self, role: str, *, armed: bool | None = None, modes: set[str] | None = None) -> None:
         """Set what ``role`` should show from now on (arguments left out keep their value)."""
         e = self._expect.setdefault(role, Expectation())
+        self._passed.pop(role, None)
         if armed is not None:
             e.armed = armed
         if modes is not None:
@@ -57,6 +61,7 @@ class Supervisor:
     def allow_mode(self, role: str, mode: str) -> None:
         """Accept ``mode`` as well (a mode change the runner is making right now; any mode: unchanged)."""
         e = self._expect.setdefault(role, Expectation())
+        self._passed.pop(role, None)
         if e.modes:
             e.modes.add(mode)
 
@@ -64,13 +69,17 @@ class Supervisor:
         """Stop watching ``role`` (all vehicles with None): the runner is handing them back."""
         for r in [role] if role is not None else list(self._expect):
             self._expect[r] = Expectation()
+            self._passed.pop(r, None)
 
     def check(self) -> None:
         """Raise :class:`SupervisionError` for the first vehicle that is not as expected."""
+        passed = self._passed
         for role, link in self._links.items():
-            e = self._expect.get(role)
             hb = link.heartbeat
-            if e is None or hb is None:
+            if hb is None or passed.get(role) is hb:
+                continue
+            e = self._expect.get(role)
+            if e is None:
                 continue
             if e.armed and not hb.armed:
                 raise SupervisionError(
@@ -86,6 +95,7 @@ class Supervisor:
                     f"{role}: mode changed to {link.mode_name} without the runner asking "
                     f"(expected {' or '.join(sorted(e.modes))})" + _last_words(link),
                 )
+            passed[role] = hb
 
 
 def _last_words(link: VehicleLink) -> str:

@@ -1,0 +1,91 @@
+"""The Supervisor against heartbeats that really arrive over loopback UDP (a VehicleLink reading a socket).
+
+It checks each heartbeat once per expectation; these tests make sure that remembering a passed heartbeat
+never hides a changed expectation or a new heartbeat.
+"""
+
+from __future__ import annotations
+
+import socket
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from perimeter_mav.link.vehicle_link import VehicleLink
+from perimeter_mav.mavcodec import pack
+from perimeter_mav.mavwire import mavlink2 as M
+from perimeter_mav.runner.supervision import MODE_CHANGED, VEHICLE_DISARMED, SupervisionError, Supervisor
+
+GUIDED, LOITER = 4, 5  # ArduCopter custom modes
+
+
+class _Vehicle:
+    """A socket that sends ArduCopter heartbeats to the link."""
+
+    def __init__(self, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.port = port
+        self.mav = M.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def heartbeat(self, link: VehicleLink, *, armed: bool, custom_mode: int) -> None:
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+        msg = M.MAVLink_heartbeat_message(
+            M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA, base, custom_mode, M.MAV_STATE_ACTIVE, 3
+        )
+        frame = pack(msg, self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        before = link.heartbeat
+        self.sock.sendto(frame, ("127.0.0.1", self.port))
+        deadline = time.monotonic() + 2.0
+        while link.heartbeat is before and time.monotonic() < deadline:
+            link.wait(0.01)
+        assert link.heartbeat is not before, "the heartbeat did not arrive"
+
+
+@pytest.fixture
+def link_and_vehicle(udp_port: int) -> Iterator[tuple[VehicleLink, _Vehicle]]:
+    link = VehicleLink(f"udpin:127.0.0.1:{udp_port}", name="defender")
+    vehicle = _Vehicle(udp_port)
+    try:
+        yield link, vehicle
+    finally:
+        link.close()
+        vehicle.sock.close()
+
+
+def test_a_changed_expectation_is_checked_against_the_same_heartbeat(
+    link_and_vehicle: tuple[VehicleLink, _Vehicle],
+) -> None:
+    link, vehicle = link_and_vehicle
+    sup = Supervisor()
+    sup.watch("defender", link)
+    vehicle.heartbeat(link, armed=True, custom_mode=GUIDED)
+    sup.expect("defender", armed=True, modes={"GUIDED"})
+    sup.check()
+    sup.check()  # the same heartbeat passes again
+    sup.expect("defender", modes={"LOITER"})  # no new heartbeat: the one that passed must be checked again
+    with pytest.raises(SupervisionError) as err:
+        sup.check()
+    assert err.value.event == MODE_CHANGED and "GUIDED" in str(err.value)
+    sup.allow_mode("defender", "GUIDED")
+    sup.check()
+
+
+def test_a_new_heartbeat_is_checked(link_and_vehicle: tuple[VehicleLink, _Vehicle]) -> None:
+    link, vehicle = link_and_vehicle
+    sup = Supervisor()
+    sup.watch("defender", link)
+    vehicle.heartbeat(link, armed=True, custom_mode=GUIDED)
+    sup.expect("defender", armed=True, modes={"GUIDED"})
+    sup.check()
+    vehicle.heartbeat(link, armed=True, custom_mode=LOITER)  # a pilot (or a failsafe) switched modes
+    with pytest.raises(SupervisionError) as err:
+        sup.check()
+    assert err.value.event == MODE_CHANGED
+    vehicle.heartbeat(link, armed=False, custom_mode=GUIDED)
+    with pytest.raises(SupervisionError) as err:
+        sup.check()
+    assert err.value.event == VEHICLE_DISARMED
+    sup.release()
+    sup.check()  # handed back: nothing is expected any more
