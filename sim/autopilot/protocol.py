@@ -596,11 +596,10 @@ class VehicleProtocol:
             self.counters["ignored_target"] += 1
             return []
         pos_given, vel_given, acc_given, yaw, yaw_rate = self._decode_common(msg)
-        st = self.ap.state
         body = frame in (mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED)
         c = s = 0.0
         if body:
-            _, _, psi = euler_of_quat_wxyz(st.quat_wxyz)
+            _, _, psi = euler_of_quat_wxyz(self.ap.state.quat_wxyz)
             c, s = math.cos(psi), math.sin(psi)
 
         def rot(v: np.ndarray) -> np.ndarray:
@@ -609,8 +608,8 @@ class VehicleProtocol:
         pos = vel = acc = None
         if pos_given:
             pos = rot(np.array([msg.x, msg.y, msg.z], dtype=np.float64))
-            if frame != mav.MAV_FRAME_LOCAL_NED:
-                pos = pos + st.pos_ned_m
+            if frame != mav.MAV_FRAME_LOCAL_NED:  # (the whole state only for the frames that need it)
+                pos = pos + self.ap.state.pos_ned_m
         if vel_given:
             vel = rot(np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64))
         if acc_given:

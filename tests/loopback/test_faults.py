@@ -73,6 +73,27 @@ def test_lockstep_over_a_lossy_link_gives_the_same_result_bit_for_bit(fault_prox
     assert lossy["loop"]["lockstep_repeats"] > 10
 
 
+def test_a_signed_lockstep_game_is_the_unsigned_game_bit_for_bit():
+    # a signed link's setpoints and advances are pymavlink's own frames (the fast frame encoder of the
+    # lockstep tick is for unsigned frames only): the game is the same, and the vehicles obey it
+    s = from_mapping(SMALL)
+    d_home, a_home = sim_homes(s)
+    key = "right-key"
+    results = []
+    for signed in (False, True):
+        extra = ("--lockstep", "--signing-key", key) if signed else ("--lockstep",)
+        with sim_pair(_args("defender", d_home, *extra), _args("intruder", a_home, *extra)) as (d, a):
+            results.append(
+                play_on_links(
+                    s, d.url, a.url, lockstep=True, signing_key=key if signed else None, log=lambda _m: None
+                ).to_json()
+            )
+    plain, signed_result = results
+    assert plain.get("error") is None and signed_result.get("error") is None, signed_result.get("error")
+    for name in OUTCOME:
+        assert signed_result[name] == plain[name], name
+
+
 @pytest.mark.extended
 def test_lockstep_losses_on_the_start_commands_are_not_a_lost_link(fault_proxy):
     # seeds of `bench faults lockstep` whose losses fall on the intruder's start commands: its link retries
