@@ -13,24 +13,29 @@ operations:
   pymavlink's ``pack``.
 - :class:`FrameEncoder`: the frame of one message type straight from its field values, without a message
   object, for the sends of every lockstep tick (the advance and the position target).
+- :func:`resign`: a signed frame with a fresh signature, for a lockstep replay that the receiver's replay
+  protection must accept.
 
 The equivalence with pymavlink (same messages, same bytes) is checked by tests/unit/test_mavcodec.py.
 """
 
 from __future__ import annotations
 
+import hashlib
 import struct
 from dataclasses import dataclass
 from typing import Any
 
 from perimeter_mav.mavwire import mavlink2 as M
 
-__all__ = ["FastMAVLink", "FrameEncoder", "pack"]
+__all__ = ["FastMAVLink", "FrameEncoder", "pack", "resign"]
 
 _mcrf4xx = M.mcrf4xx  # fastcrc's C implementation of the X.25 CRC (None if fastcrc is missing)
 _HEADER_V2 = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
 _STX_V2 = M.PROTOCOL_MARKER_V2
+_SIGNATURE_LEN = M.MAVLINK_SIGNATURE_BLOCK_LEN  # link id, 6-byte timestamp, 6-byte signature
+_LINK_STAMP = struct.Struct("<BQ")
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,3 +217,20 @@ class FrameEncoder:
     def message(self, wire_values: tuple[Any, ...]) -> Any:
         """The pymavlink message with these field values (wire order): for a resend, or a signed link."""
         return self.cls(*[wire_values[o] for o in self._order])
+
+
+def resign(frame: bytes, signing: Any) -> bytes:
+    """``frame`` (signed MAVLink 2) with a new signature from ``signing``: its link id and next timestamp.
+
+    A MAVLink 2 receiver drops a signed frame whose timestamp is not newer than the last one of its stream
+    (replay protection), so frames sent again as they were never arrive. Sequence number, payload and CRC
+    stay: a receiver that drops repeated sequence numbers still recognises the repeat. The signature is
+    pymavlink's (``MAVLink_message.sign_packet``): SHA-256 over the key, the frame and the link id and
+    timestamp, first 6 bytes. ``signing.timestamp`` moves on by one. A frame that is not signed is returned
+    as it is.
+    """
+    if len(frame) < 12 + _SIGNATURE_LEN or frame[0] != _STX_V2 or not frame[2] & M.MAVLINK_IFLAG_SIGNED:
+        return frame
+    unsigned_part = frame[:-_SIGNATURE_LEN] + _LINK_STAMP.pack(signing.link_id, signing.timestamp)[:7]
+    signing.timestamp += 1
+    return unsigned_part + hashlib.sha256(signing.secret_key + unsigned_part).digest()[:6]

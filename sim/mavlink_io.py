@@ -26,7 +26,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from perimeter_mav.geo import GeoOrigin
-from perimeter_mav.mavcodec import FastMAVLink
+from perimeter_mav.mavcodec import FastMAVLink, resign
 from perimeter_mav.mavcodec import pack as pack_frame
 from perimeter_mav.mavwire import SIGNING_EPOCH_UNIX_S
 from sim.autopilot.core import Autopilot
@@ -437,7 +437,12 @@ class VehicleServer:
         assert isinstance(self.clock, LockstepClock)
         if adv.target_ms is not None:
             if adv.target_ms == peer.last_burst_target_ms and adv.ticks == 0:
-                peer.outbox.extend(peer.last_burst)  # a repeat: the interval again, nothing stepped
+                # a repeat: the interval again, nothing stepped (signed frames with fresh signatures: the
+                # client's replay protection drops a signed frame whose timestamp it has seen)
+                burst = peer.last_burst
+                if self.signing.sign_outgoing:
+                    burst = [resign(f, self.signing) for f in burst]
+                peer.outbox.extend(burst)
                 return
             if adv.ticks == 0 and adv.target_ms < round(self.ap.t_s * 1000.0):
                 return  # a stale repeat of an older interval: the client has moved on

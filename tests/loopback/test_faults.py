@@ -73,25 +73,29 @@ def test_lockstep_over_a_lossy_link_gives_the_same_result_bit_for_bit(fault_prox
     assert lossy["loop"]["lockstep_repeats"] > 10
 
 
-def test_a_signed_lockstep_game_is_the_unsigned_game_bit_for_bit():
-    # a signed link's setpoints and advances are pymavlink's own frames (the fast frame encoder of the
-    # lockstep tick is for unsigned frames only): the game is the same, and the vehicles obey it
+def test_a_signed_lockstep_game_over_a_lossy_link_is_the_unsigned_game_bit_for_bit(fault_proxy):
+    # Signed links: the runner's setpoints and advances are pymavlink's own frames (the fast frame encoder
+    # of the lockstep tick is for unsigned frames only), and a vehicle's replay of an interval carries
+    # fresh signatures -- MAVLink's replay protection drops a signed frame whose timestamp it has seen, so
+    # replayed frames as they were never arrived and the first lost datagram ended the game.
+    clean, _ = _game(fault_proxy, (), (), lockstep=True)
+    assert clean.get("error") is None, clean.get("error")
     s = from_mapping(SMALL)
     d_home, a_home = sim_homes(s)
     key = "right-key"
-    results = []
-    for signed in (False, True):
-        extra = ("--lockstep", "--signing-key", key) if signed else ("--lockstep",)
-        with sim_pair(_args("defender", d_home, *extra), _args("intruder", a_home, *extra)) as (d, a):
-            results.append(
-                play_on_links(
-                    s, d.url, a.url, lockstep=True, signing_key=key if signed else None, log=lambda _m: None
-                ).to_json()
-            )
-    plain, signed_result = results
-    assert plain.get("error") is None and signed_result.get("error") is None, signed_result.get("error")
+    signed = ("--lockstep", "--signing-key", key)
+    with sim_pair(_args("defender", d_home, *signed), _args("intruder", a_home, *signed)) as (d, a):
+        faults = ("--loss", "0.05", "--dup", "0.02", "--reorder", "0.02")
+        proxies = [fault_proxy(d.port, *faults, "--seed", "3"), fault_proxy(a.port, *faults, "--seed", "4")]
+        lossy = play_on_links(
+            s, proxies[0].url, proxies[1].url, lockstep=True, signing_key=key, log=lambda _m: None
+        ).to_json()
+        counters = [p.stop() for p in proxies]
+    assert lossy.get("error") is None, lossy.get("error")
     for name in OUTCOME:
-        assert signed_result[name] == plain[name], name
+        assert lossy[name] == clean[name], name
+    assert sum(c["down"]["dropped"] for c in counters) > 10, counters  # the faults did happen
+    assert lossy["loop"]["lockstep_repeats"] > 10
 
 
 @pytest.mark.extended

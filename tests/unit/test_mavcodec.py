@@ -4,7 +4,8 @@ Every message class of the dialect, with random field values, is packed by both 
 fields on the message) and parsed back by both (same message, field for field, and the same header); and
 datagrams of several frames with garbage, cut frames and bad CRCs in between give the same list of
 messages and BAD_DATA entries from both parsers. FrameEncoder (a frame from field values, no message
-object) gives pymavlink's frame for every message class without arrays or strings.
+object) gives pymavlink's frame for every message class without arrays or strings; resign gives a signed
+frame the signature pymavlink would give it at the next timestamp.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from perimeter_mav.mavcodec import FastMAVLink, FrameEncoder, pack
+from perimeter_mav.mavcodec import FastMAVLink, FrameEncoder, pack, resign
 from perimeter_mav.mavwire import mavlink2 as M
 
 CLASSES = sorted(M.mavlink_map.values(), key=lambda c: c.id)
@@ -183,3 +184,29 @@ def test_a_signed_link_is_pymavlinks_own_path() -> None:
     rx.signing.secret_key = key
     (got,) = rx.parse_buffer(frame)
     assert got.get_type() == "HEARTBEAT" and got.get_signed()
+
+
+def _signing_codec(timestamp: int) -> M.MAVLink:
+    mav = _codec(seq=9)
+    mav.signing.secret_key, mav.signing.sign_outgoing = bytes(range(32)), True
+    mav.signing.timestamp, mav.signing.link_id = timestamp, 3
+    return mav
+
+
+def test_resign_is_pymavlinks_signature_at_the_next_timestamp_and_passes_replay_protection() -> None:
+    msg = M.MAVLink_command_ack_message(31010, 0, 4, 1250, 255, 190)
+    tx = _signing_codec(1000)
+    frame = pack(msg, tx)
+    rx = FastMAVLink(None)
+    rx.signing.secret_key = bytes(range(32))
+    rx.robust_parsing = True
+    assert rx.parse_buffer(frame)[0].get_type() == "COMMAND_ACK"
+    assert rx.parse_buffer(frame)[0].get_type() == "BAD_DATA"  # the same frame again: a replay, dropped
+    again = resign(frame, tx.signing)
+    assert tx.signing.timestamp == 1002
+    assert again == pack(M.MAVLink_command_ack_message(31010, 0, 4, 1250, 255, 190), _signing_codec(1001))
+    assert again[:-13] == frame[:-13]  # same sequence number, payload and CRC
+    (got,) = rx.parse_buffer(again)
+    assert got.get_type() == "COMMAND_ACK" and got.get_signed() and got.get_seq() == 9
+    unsigned = pack(msg, _codec())
+    assert resign(unsigned, tx.signing) == unsigned and tx.signing.timestamp == 1002
