@@ -467,7 +467,10 @@ class VehicleLink:
             return 0
         if header.incompat_flags & M.MAVLINK_IFLAG_SIGNED:
             self.counters.rx_signed += 1
-        if hb is not None and src[1] == hb.compid:
+        # the vehicle's frames are numbered and indexed (lockstep: the completeness of an interval), its first
+        # heartbeat too: it makes the vehicle known (unindexed, it looked lost, and every connect replayed an
+        # interval for it)
+        if src[1] == hb.compid if hb is not None else mtype == "HEARTBEAT":
             seq = header.seq
             if self.dedupe:
                 if seq in self._seen_seq:

@@ -62,6 +62,7 @@ def _game(
 def test_lockstep_over_a_lossy_link_gives_the_same_result_bit_for_bit(fault_proxy):
     clean, _ = _game(fault_proxy, (), (), lockstep=True)
     assert clean.get("error") is None, clean.get("error")
+    assert clean["loop"]["lockstep_repeats"] == 0  # a clean link needs no repeat (the connect used to)
     faults = ("--loss", "0.05", "--dup", "0.02", "--reorder", "0.02", "--corrupt", "0.01")
     lossy, counters = _game(fault_proxy, (*faults, "--seed", "3"), (*faults, "--seed", "4"), lockstep=True)
     assert lossy.get("error") is None, lossy.get("error")
