@@ -317,6 +317,11 @@ class VehicleLink:
             return self._send_frame(enc.frame(self.mav, *wire), defer)
         return self.send(enc.message(wire), defer=defer)  # a signed link: pymavlink signs it
 
+    def _send_target(self, enc: FrameEncoder, wire: tuple[Any, ...]) -> float:
+        """A position target: remembered (sent again if a lockstep vehicle says it never arrived), then sent."""
+        self._last_setpoint = (enc, wire)
+        return self._send_encoded(enc, wire, defer=self.defer_setpoints)
+
     def _send_frame(self, buf: bytes, defer: bool) -> float:
         """Send (or, with ``defer``, keep) one frame numbered with ``mav.seq``; the number moves on."""
         self.mav.seq = (self.mav.seq + 1) % 256
@@ -991,8 +996,7 @@ class VehicleLink:
             compid,
             M.MAV_FRAME_LOCAL_NED,
         )
-        self._last_setpoint = (_LOCAL_TARGET, wire)
-        return self._send_encoded(_LOCAL_TARGET, wire, defer=self.defer_setpoints)
+        return self._send_target(_LOCAL_TARGET, wire)
 
     def send_global_setpoint(
         self, lat_deg: float, lon_deg: float, alt_m: float, vel_ned_mps: FloatArray | None = None
@@ -1021,5 +1025,4 @@ class VehicleLink:
             compid,
             M.MAV_FRAME_GLOBAL_INT,
         )
-        self._last_setpoint = (_GLOBAL_TARGET, wire)
-        return self._send_encoded(_GLOBAL_TARGET, wire, defer=self.defer_setpoints)
+        return self._send_target(_GLOBAL_TARGET, wire)

@@ -43,6 +43,16 @@ class _Vehicle:
         assert link.heartbeat is not before, "the heartbeat did not arrive"
 
 
+def _flying_in_guided(link: VehicleLink, vehicle: _Vehicle) -> Supervisor:
+    """A supervisor that expects the vehicle armed in GUIDED, and a heartbeat that shows it so (passed)."""
+    sup = Supervisor()
+    sup.watch("defender", link)
+    vehicle.heartbeat(link, armed=True, custom_mode=GUIDED)
+    sup.expect("defender", armed=True, modes={"GUIDED"})
+    sup.check()
+    return sup
+
+
 @pytest.fixture
 def link_and_vehicle(udp_port: int) -> Iterator[tuple[VehicleLink, _Vehicle]]:
     link = VehicleLink(f"udpin:127.0.0.1:{udp_port}", name="defender")
@@ -58,11 +68,7 @@ def test_a_changed_expectation_is_checked_against_the_same_heartbeat(
     link_and_vehicle: tuple[VehicleLink, _Vehicle],
 ) -> None:
     link, vehicle = link_and_vehicle
-    sup = Supervisor()
-    sup.watch("defender", link)
-    vehicle.heartbeat(link, armed=True, custom_mode=GUIDED)
-    sup.expect("defender", armed=True, modes={"GUIDED"})
-    sup.check()
+    sup = _flying_in_guided(link, vehicle)
     sup.check()  # the same heartbeat passes again
     sup.expect("defender", modes={"LOITER"})  # no new heartbeat: the one that passed must be checked again
     with pytest.raises(SupervisionError) as err:
@@ -74,11 +80,7 @@ def test_a_changed_expectation_is_checked_against_the_same_heartbeat(
 
 def test_a_new_heartbeat_is_checked(link_and_vehicle: tuple[VehicleLink, _Vehicle]) -> None:
     link, vehicle = link_and_vehicle
-    sup = Supervisor()
-    sup.watch("defender", link)
-    vehicle.heartbeat(link, armed=True, custom_mode=GUIDED)
-    sup.expect("defender", armed=True, modes={"GUIDED"})
-    sup.check()
+    sup = _flying_in_guided(link, vehicle)
     vehicle.heartbeat(link, armed=True, custom_mode=LOITER)  # a pilot (or a failsafe) switched modes
     with pytest.raises(SupervisionError) as err:
         sup.check()
