@@ -147,6 +147,19 @@ def _payload_only(mav: Any, crc_extra: int, payload: bytes, force_mavlink1: bool
     return payload
 
 
+def _unsigned_fast(mav: Any) -> bool:
+    """Whether frames for ``mav`` are made here (unsigned, the C CRC present) rather than by pymavlink."""
+    return _mcrf4xx is not None and not mav.signing.sign_outgoing
+
+
+def _framed(payload: bytes, mav: Any, id_lo: int, id_hi: int, crc_extra: bytes) -> tuple[bytes, bytes, int]:
+    """An unsigned MAVLink 2 frame numbered ``mav.seq`` around ``payload``: (frame, truncated payload, CRC)."""
+    body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncates trailing zeros (keeps one byte)
+    header = _HEADER_V2.pack(_STX_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, id_lo, id_hi)
+    crc = _mcrf4xx(header[1:] + body + crc_extra, 0xFFFF)
+    return header + body + _CRC.pack(crc), body, crc
+
+
 def pack(msg: Any, mav: Any) -> bytes:
     """``msg.pack(mav)``: the same frame, and the same ``_header`` / ``_payload`` / ``_msgbuf`` / ``_crc``.
 
@@ -157,20 +170,15 @@ def pack(msg: Any, mav: Any) -> bytes:
     each time). Here an instance attribute shadows ``_pack`` for the one call, so the payload comes back,
     and the frame is made from it with precompiled structs and the C CRC.
     """
-    if mav.signing.sign_outgoing or _mcrf4xx is None:
+    if not _unsigned_fast(mav):
         return bytes(msg.pack(mav))
     msg._pack = _payload_only
     try:
         payload = msg.pack(mav)
     finally:
         del msg._pack
-    body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncates trailing zeros (keeps one byte)
     msgid = msg._header.msgId
-    header = _HEADER_V2.pack(
-        _STX_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, msgid & 0xFFFF, msgid >> 16
-    )
-    crc = _mcrf4xx(header[1:] + body + bytes((msg.crc_extra,)), 0xFFFF)
-    frame: bytes = header + body + _CRC.pack(crc)
+    frame, body, crc = _framed(payload, mav, msgid & 0xFFFF, msgid >> 16, bytes((msg.crc_extra,)))
     msg._payload = body
     msg._header = M.MAVLink_header(msgid, 0, 0, len(body), mav.seq, mav.srcSystem, mav.srcComponent)
     msg._msgbuf = bytearray(frame)
@@ -200,19 +208,11 @@ class FrameEncoder:
         self._crc_extra = bytes((cls.crc_extra,))
         self._id_lo, self._id_hi = cls.id & 0xFFFF, cls.id >> 16
 
-    @staticmethod
-    def usable(mav: Any) -> bool:
-        """Whether frames for ``mav`` can be made here (unsigned, the C CRC present)."""
-        return _mcrf4xx is not None and not mav.signing.sign_outgoing
+    usable = staticmethod(_unsigned_fast)  # whether frames for a ``mav`` can be made here
 
     def frame(self, mav: Any, *wire_values: Any) -> bytes:
         """The frame of the message with these field values (wire order), numbered ``mav.seq``."""
-        payload: bytes = self._pack(*wire_values)
-        body = payload.rstrip(b"\x00") or payload[:1]  # MAVLink 2 truncates trailing zeros (keeps one byte)
-        header = _HEADER_V2.pack(
-            _STX_V2, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, self._id_lo, self._id_hi
-        )
-        return header + body + _CRC.pack(_mcrf4xx(header[1:] + body + self._crc_extra, 0xFFFF))
+        return _framed(self._pack(*wire_values), mav, self._id_lo, self._id_hi, self._crc_extra)[0]
 
     def message(self, wire_values: tuple[Any, ...]) -> Any:
         """The pymavlink message with these field values (wire order): for a resend, or a signed link."""

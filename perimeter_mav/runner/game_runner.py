@@ -862,16 +862,14 @@ class GameRunner:
         return (time.monotonic() - local.rx_mono_s) * self._rate
 
     def decide_and_send(
-        self, t: float, pd: FloatArray, pa: FloatArray, pa_ground: FloatArray | None = None
+        self, t: float, pd: FloatArray, pa: FloatArray, pa_ground: FloatArray
     ) -> tuple[float, Command, Command, FloatArray, FloatArray]:
         """One decision of both players on the paired states, and the setpoints sent (returns send time).
 
-        ``pa_ground``: the intruder's position on the ground (z = 0), if the caller has it already.
+        ``pa_ground``: the intruder's position on the ground (z = 0), as the terminal check saw it.
         """
         s = self.s
         R = s.R_m
-        if pa_ground is None:
-            pa_ground = np.array([pa[0], pa[1], 0.0])
         vd, va = self._vel_g(self.d), self._vel_g(self.a)
         if va is not None:
             va[2] = 0.0

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from perimeter_mav.link.vehicle_link import VehicleLink
+from perimeter_mav.link.vehicle_link import Heartbeat, VehicleLink
 
 VEHICLE_DISARMED = "vehicle_disarmed"
 MODE_CHANGED = "mode_changed"
@@ -42,7 +42,7 @@ class Supervisor:
         self._links: dict[str, VehicleLink] = {}
         # the heartbeat each vehicle last passed with (the runner checks every tick, heartbeats come at a
         # few Hz: the same heartbeat against the same expectation passes again); any expect() forgets it
-        self._passed: dict[str, object] = {}
+        self._passed: dict[str, Heartbeat] = {}
 
     def watch(self, role: str, link: VehicleLink) -> None:
         """Start watching ``link`` as ``role`` (nothing is expected until :meth:`expect`)."""

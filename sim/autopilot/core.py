@@ -528,9 +528,8 @@ class Autopilot:
             self._gcs_last_s = self.t_s
 
     # -- geometry helpers -------------------------------------------------------------------------------
-    def _outside_fence(self, pos_ned_m: np.ndarray, fence: FenceConfig | None = None) -> bool:
-        if fence is None:
-            fence = self._derived(self.flavour.fence)
+    def _outside_fence(self, pos_ned_m: np.ndarray) -> bool:
+        fence = self._failsafe_params().fence
         if not fence.enabled:
             return False
         if fence.radius_m > 0 and math.hypot(float(pos_ned_m[0]), float(pos_ned_m[1])) > fence.radius_m:
@@ -760,7 +759,7 @@ class Autopilot:
             self.say("GCS Failsafe Cleared")
         fence = cfg.fence
         if fence.enabled and not (self.kind == "quad" and self.landed):
-            outside = self._outside_fence(st.pos_ned_m, fence)
+            outside = self._outside_fence(st.pos_ned_m)
             if outside and not self._fence_breached:
                 self._fence_breached = True
                 what = "radius" if math.hypot(*st.pos_ned_m[:2]) > fence.radius_m > 0 else "altitude"

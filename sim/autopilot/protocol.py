@@ -235,11 +235,6 @@ class StreamSchedule:
         iv = self.interval_s.get(msg_id)
         return -1 if iv is None else round(iv * 1e6)
 
-    @property
-    def next_due_s(self) -> float:
-        """The earliest due time of the schedule's streams (inf when none is streamed)."""
-        return self._earliest_s
-
     def any_due(self, now_s: float) -> bool:
         """Whether :meth:`due` would return anything at ``now_s`` (it has no effect when it would not)."""
         return now_s + 1e-9 >= self._earliest_s
