@@ -49,6 +49,18 @@ class AssignmentView:
         self.switches: list[SwitchRecord] = []
         self.guaranteed_pairs: dict[int, int] | None = None  # the matching at the first tick
         self.breaching_rad = np.full(n, math.nan)  # each defender's pair's optimal breaching azimuth
+        self._changed: str | None = None  # a defender left: the next assignment is made afresh (why)
+        self._before_change: list[str | None] = []  # each defender's intruder before that
+
+    def defender_left(self, name: str) -> None:
+        """A defender left the game: the team changed.
+
+        The assignment is made afresh among the others (as at the start), its switches said as
+        ``team_changed``.
+        """
+        self._before_change = [None if k is None else self.intruders[k] for k in self.target]
+        self.policy.reset()
+        self._changed = f"{name} left the game"
 
     def update(
         self,
@@ -75,8 +87,7 @@ class AssignmentView:
             D, A, R=self.ts.R_m, defender_speed_mps=self.v_defender, intruder_speed_mps=self.v_intruder,
             defender_active=d_in, intruder_active=a_in, nu=self.ts.nu, payoff=pay,
         )  # fmt: skip
-        fresh = [self._switch(t, sw.defender, sw.from_intruder, sw.to_intruder, sw.reason, sw.detail)
-                 for sw in asg.switches]  # fmt: skip
+        fresh = self._switches(t, asg, defender_in)
         self.target = asg.target
         opponent = most_threatening(pay, current=self.opponent)
         for k, j in enumerate(opponent):
@@ -98,19 +109,23 @@ class AssignmentView:
         if self.duel:
             self.opponents[0].append(self.defenders[0])
 
-    def _switch(
-        self, t: float, i: int, frm: int | None, to: int | None, reason: str, detail: str
-    ) -> SwitchRecord:
-        rec = SwitchRecord(
-            t,
-            self.defenders[i],
-            None if frm is None else self.intruders[frm],
-            None if to is None else self.intruders[to],
-            reason,
-            detail,
-        )
-        self.switches.append(rec)
-        return rec
+    def _switches(self, t: float, asg: Assignment, defender_in: Sequence[bool]) -> list[SwitchRecord]:
+        """The assignment's switches of the tick as records (after a change of team: what changed, and why)."""
+        changed, self._changed = self._changed, None
+        out = []
+        for sw in asg.switches:
+            if not defender_in[sw.defender]:
+                continue
+            frm = None if sw.from_intruder is None else self.intruders[sw.from_intruder]
+            to = None if sw.to_intruder is None else self.intruders[sw.to_intruder]
+            reason, detail = sw.reason, sw.detail
+            if changed is not None:
+                frm, reason, detail = self._before_change[sw.defender], "team_changed", changed
+                if frm == to:
+                    continue  # kept its intruder through the change
+            out.append(SwitchRecord(t, self.defenders[sw.defender], frm, to, reason, detail))
+        self.switches += out
+        return out
 
     def _breaching(self, pay: PairPayoff, defender_in: Sequence[bool], intruder_in: Sequence[bool]) -> None:
         """Each playing defender's pair's breaching azimuth (NaN: nobody to play), as the loop draws it."""

@@ -57,13 +57,13 @@ class SeparationRule:
                 raise ValueError(f"separation {name} = {v!r}: accepted a finite number > 0")
         if not (math.isfinite(self.margin_m) and self.margin_m >= 0.0):
             raise ValueError(f"separation margin_m = {self.margin_m!r}: accepted a finite number >= 0")
+        if not (isinstance(self.passes, int) and self.passes >= 1):
+            raise ValueError(f"separation passes = {self.passes!r}: accepted an integer >= 1")
 
     @property
     def keep_m(self) -> float:
         """The gap the commands keep: the minimum plus the margin."""
         return self.min_distance_m + self.margin_m
-        if not (isinstance(self.passes, int) and self.passes >= 1):
-            raise ValueError(f"separation passes = {self.passes!r}: accepted an integer >= 1")
 
 
 def _tangent(v: FloatArray, pos: FloatArray, on_floor: bool) -> FloatArray:

@@ -28,11 +28,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from perimeter_mav.game.assignment import Assignment, make_policy, max_winning_matching
-from perimeter_mav.game.payoff import PairPayoff, most_threatening, pair_payoffs
+from perimeter_mav.game.assignment import make_policy, max_winning_matching
+from perimeter_mav.game.payoff import most_threatening, pair_payoffs
 from perimeter_mav.link.errors import LinkError
 from perimeter_mav.records import SwitchRecord, TeamTickRecord, TerminalRecord, TickRecord, winner_of
 from perimeter_mav.runner.actuation import Actuator, OnHemisphere
+from perimeter_mav.runner.assignment_view import AssignmentView, switch_text
 from perimeter_mav.runner.separation import SeparationRule, deconflict, pair_distances
 from perimeter_mav.runner.session import VehicleSession
 from perimeter_mav.runner.stats import LoopStats
@@ -110,25 +111,16 @@ class TeamGameLoop:
         self.separation = separation  # None: no separation rule (the closest approach is still measured)
         self.on_vehicle_lost = on_vehicle_lost
         n, m = len(defenders), len(intruders)
-        self.duel = n == 1 and m == 1  # one defender against one intruder: the paper's game
-        self.v_defender = np.array([p.spec.speed_mps for p in defenders], dtype=float)
-        self.v_intruder = np.array([p.spec.speed_mps for p in intruders], dtype=float)
-        nu = ts.nu
-        ratio = self.v_intruder[None, :] / self.v_defender[:, None]
-        self.can_capture = np.ones((n, m), np.bool_) if nu is not None else ratio <= 1.0
-        self.policy = make_policy(ts.policy)
+        #: the assignment as the loop keeps it (each defender's intruder, each intruder's opponent, switches)
+        self.view = view = AssignmentView(ts)
+        self.duel = view.duel  # one defender against one intruder: the paper's game, nothing to assign
+        self.v_defender, self.v_intruder = view.v_defender, view.v_intruder
         self.judge = TeamJudge(ts.base, n, m)
-        self.target: tuple[int | None, ...] = (0,) if self.duel else (None,) * n
-        self.opponent: tuple[int | None, ...] = (0,) if self.duel else (None,) * m
         self._defender_strategy: dict[tuple[int, int], Strategy] = {}
         self._intruder_strategy: dict[int, tuple[int | None, Strategy]] = {}
-        self.outcome = TeamOutcome([None] * m, [None] * n, opponents=[[] for _ in range(m)])
-        self._breaching = np.full(n, math.nan)
-        self._guaranteed = False  # the matching at the game's start is known
+        self.outcome = TeamOutcome([None] * m, [None] * n, opponents=view.opponents, switches=view.switches)
         self._targets: dict[str, FloatArray] = {}  # the last tick's commanded points, by player
         self._t0 = 0.0  # the game's start on the run's clock
-        self._team_changed: str | None = None  # a defender left: the next assignment is made afresh (why)
-        self._before_change: list[str | None] = []  # each defender's intruder before that
 
     # ----------------------------------------------------------------- strategies
     def params(self, i: int, k: int) -> GameParams:
@@ -178,7 +170,7 @@ class TeamGameLoop:
         if not self.duel:
             make_policy(self.ts.policy).assign(
                 D, A, R=10.0, defender_speed_mps=np.ones(2), intruder_speed_mps=np.ones(2), payoff=pay
-            )
+            )  # (a throwaway policy: the game's own starts unassigned)
 
     # ----------------------------------------------------------------- the loop
     def play(self) -> TeamOutcome:
@@ -264,11 +256,7 @@ class TeamGameLoop:
             self.judge.intruder_in[player.index] = False
             self.events(f"{player.name} is out of the game ({event}): {exc}", "error")
             return
-        # the team changed: the assignment is made afresh among the defenders left, as at the start
-        an = [p.name for p in self.intruders]
-        self._before_change = [None if k is None else an[k] for k in self.target]
-        self.policy.reset()
-        self._team_changed = f"{player.name} left the game"
+        self.view.defender_left(player.name)  # the team changed: the assignment is made afresh without it
         self.events(
             f"{player.name} is out of the game ({event}): {exc}; the assignment is made afresh without it",
             "error",
@@ -280,10 +268,10 @@ class TeamGameLoop:
             t,
             pd,
             pa_ground,
-            opponent=self.opponent,
-            target=self.target,
+            opponent=self.view.opponent,
+            target=self.view.target,
             defender_in=None if self.duel else [p.in_game for p in self.defenders],
-            can_capture=None if self.duel else self.can_capture,
+            can_capture=None if self.duel else self.view.can_capture,
         )
         for i, rec in verdict.based:
             self.outcome.base_records[i] = rec
@@ -309,6 +297,7 @@ class TeamGameLoop:
         stats.lockstep_repeats = self.ticker.timebase.repeats
         last = max((o for o in self.outcome.out if o is not None), key=lambda o: o.record.t_s, default=None)
         self.outcome.t_final_s = last.record.t_s if last is not None else t
+        self.outcome.guaranteed_pairs = self.view.guaranteed_pairs or {}
         if self.duel and last is not None:
             rec = last.record
             winner = winner_of(rec.event)
@@ -323,87 +312,18 @@ class TeamGameLoop:
         return self.outcome
 
     # ----------------------------------------------------------------- deciding
-    def _assign(self, pd: list[FloatArray], pa_ground: list[FloatArray], t: float) -> PairPayoff | None:
-        """The assignment and the opponents of the tick (nothing to assign in a one-vs-one game)."""
-        if self.duel:
-            if not self._guaranteed:
-                self._guarantee(pd, pa_ground)
-            return None
-        d_in = np.array([p.in_game for p in self.defenders])
-        a_in = np.array([p.in_game for p in self.intruders])
-        D, A = np.array(pd), np.array(pa_ground)
-        pay = pair_payoffs(
-            D,
-            A,
-            self.v_defender,
-            self.v_intruder,
-            self.ts.R_m,
-            nu=self.ts.nu,
-            defender_active=d_in,
-            intruder_active=a_in,
+    def _assign(self, t: float, pd: list[FloatArray], pa_ground: list[FloatArray]) -> None:
+        """The tick's assignment and opponents (nothing to assign in a one-vs-one game); its switches said."""
+        switches = self.view.update(
+            t, pd, pa_ground, [p.in_game for p in self.defenders], [p.in_game for p in self.intruders]
         )
-        if not self._guaranteed:
-            self._guarantee(pd, pa_ground, pay)
-        asg: Assignment = self.policy.assign(
-            D,
-            A,
-            R=self.ts.R_m,
-            defender_speed_mps=self.v_defender,
-            intruder_speed_mps=self.v_intruder,
-            defender_active=d_in,
-            intruder_active=a_in,
-            nu=self.ts.nu,
-            payoff=pay,
-        )
-        self._switches(t, asg)
-        self.target = asg.target
-        opponent = most_threatening(pay, current=self.opponent)
-        for k, j in enumerate(opponent):
-            if j is not None and j != self.opponent[k]:
-                self.outcome.opponents[k].append(self.defenders[j].name)
-        self.opponent = opponent
-        return pay
-
-    def _guarantee(
-        self, pd: list[FloatArray], pa_ground: list[FloatArray], pay: PairPayoff | None = None
-    ) -> None:
-        """The matching over the defender-winning pairs at the game's start: the captures it guarantees."""
-        self._guaranteed = True
-        if pay is None:
-            pay = pair_payoffs(
-                np.array(pd),
-                np.array(pa_ground),
-                self.v_defender,
-                self.v_intruder,
-                self.ts.R_m,
-                nu=self.ts.nu,
-            )
-        self.outcome.guaranteed_pairs = max_winning_matching(pay)
-        if self.duel:
-            self.outcome.opponents[0].append(self.defenders[0].name)
-
-    def _switches(self, t: float, asg: Assignment) -> None:
-        dn = [p.name for p in self.defenders]
-        an = [p.name for p in self.intruders]
-        changed, self._team_changed = self._team_changed, None
-        for sw in asg.switches:
-            if not self.defenders[sw.defender].in_game:
-                continue
-            frm = None if sw.from_intruder is None else an[sw.from_intruder]
-            to = None if sw.to_intruder is None else an[sw.to_intruder]
-            reason, detail = ("team_changed", changed) if changed is not None else (sw.reason, sw.detail)
-            if changed is not None:
-                frm = self._before_change[sw.defender]
-                if frm == to:
-                    continue  # kept its intruder through the change
-            self.outcome.switches.append(SwitchRecord(t, dn[sw.defender], frm, to, reason, detail))
-            self.events(
-                f"{dn[sw.defender]}: {frm or 'none'} -> {to or 'none'} ({reason}{': ' + detail if detail else ''})"
-            )
+        for sw in switches:
+            self.events(switch_text(sw))
 
     def _decide(self, t: float, pd: list[FloatArray], pa_ground: list[FloatArray]) -> dict[str, Command]:
         """Every player's command on its own pair (players out of the game decide nothing)."""
-        pay = self._assign(pd, pa_ground, t)
+        self._assign(t, pd, pa_ground)
+        target, opponent = self.view.target, self.view.opponent
         vd = [p.session.vel_g() for p in self.defenders]
         va = []
         for p in self.intruders:
@@ -416,21 +336,18 @@ class TeamGameLoop:
         for i, p in enumerate(self.defenders):
             if not p.in_game:
                 continue
-            k = self.target[i]
+            k = target[i]
             if k is None or not self.intruders[k].in_game:
                 commands[p.name] = Command(pd[i].copy(), np.zeros(3), None, None)  # nobody to play: hold
-                self._breaching[i] = math.nan
                 continue
             obs = Observation(t, pd[i], pa_ground[k], vd[i], va[k])
             if self.duel:
                 duel_obs = obs  # the paper's cross feedback: both players decide on the same pair of states
             commands[p.name] = self.defender_strategy(i, k).decide(obs)
-            if pay is not None:
-                self._breaching[i] = float(pay.breaching_azimuth_rad[i, k])
         for k, p in enumerate(self.intruders):
             if not p.in_game:
                 continue
-            j = self.opponent[k]
+            j = opponent[k]
             if duel_obs is not None:
                 obs = duel_obs
             elif j is not None and self.defenders[j].in_game:
@@ -525,8 +442,8 @@ class TeamGameLoop:
                     intruder_pos_g_m=np.array(pa),
                     intruder_active=np.array([p.in_game for p in self.intruders]),
                     intruder_event=events,
-                    target=self.target,
-                    breaching_rad=self._breaching.copy(),
+                    target=self.view.target,
+                    breaching_rad=self.view.breaching_rad.copy(),
                     captures=events.count("capture"),
                     breaches=events.count("breach"),
                 )
