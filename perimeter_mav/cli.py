@@ -11,7 +11,7 @@ import math
 import re
 import sys
 from collections.abc import Callable, Sequence
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 from perimeter_mav.game.errors import GameInputError
 from perimeter_mav.link.endpoint import EndpointError, parse_endpoint
@@ -21,6 +21,9 @@ from perimeter_mav.runner.processes import SimStartError
 from perimeter_mav.scenario import Scenario, ScenarioError
 from perimeter_mav.team_scenario import TeamScenario
 from perimeter_mav.telemetry.base import Recorder, TeamRecorderProtocol
+
+if TYPE_CHECKING:
+    from perimeter_mav.runner.firmware import PhysicsOptions, Stack
 
 
 class CliError(Exception):
@@ -264,6 +267,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     scenario = ts.base if ts is not None else load_scenario(str(files("mission") / "demo.toml"))
     if args.sitl:
         return _demo_sitl(args, scenario)
+    _physics_options(args, "demo")  # (refuses --physics perimeter-sim and its options without --sitl)
     lockstep, speedup = _clock_args(args)
     _check_gcs(args)
     print(f"{scenario.name}: defender quadrotor vs ground intruder on two perimeter-sim processes")
@@ -300,8 +304,11 @@ def _demo_team_scenario(args: argparse.Namespace) -> TeamScenario | None:
         raise CliError(
             "perimeter-mav demo: --team and --scenario exclude each other (a team file sets its players)"
         )
-    if args.seed is not None and args.team is None:
-        raise CliError("perimeter-mav demo: --seed draws a --team configuration; give --team NvM")
+    if args.seed is not None and args.team is None and args.physics != "perimeter-sim":
+        raise CliError(
+            "perimeter-mav demo: --seed draws a --team configuration (give --team NvM) or seeds "
+            "--physics perimeter-sim"
+        )
     if args.scenario is not None:
         return load_team_scenario(args.scenario)
     if args.team is None:
@@ -332,6 +339,11 @@ def _demo_team(args: argparse.Namespace, ts: TeamScenario) -> int:
     """``demo --team NvM`` / ``demo --scenario TEAM.toml``: a team game on perimeter-sim or real SITL."""
     from perimeter_mav.runner.team_games import run_team_sim_game, run_team_sitl_game
 
+    if args.physics != "sitl" or args.observe is not None or args.sensor_noise is not None:
+        raise CliError(
+            "perimeter-mav demo: --physics perimeter-sim and its options fly one-vs-one games "
+            "(a team game on real SITL runs on the stack's own physics)"
+        )
     _check_gcs(args)
     n, m = len(ts.defenders), len(ts.intruders)
     rec = _team_recorder(args)
@@ -408,9 +420,11 @@ def _sitl_dir_and_speedup(args: argparse.Namespace) -> tuple[str, float]:
     """``--sitl-dir`` (or its environment variable) and ``--speedup`` of a game on real SITL."""
     import os
 
-    if args.lockstep:
+    physics = _physics_options(args, args.command)  # its options' errors first
+    if args.lockstep and physics is None:
         raise CliError(
-            f"perimeter-mav {args.command}: --lockstep is perimeter-sim's; real SITL runs in realtime (--speedup X)"
+            f"perimeter-mav {args.command}: --lockstep is perimeter-sim's; real SITL runs in realtime "
+            "(--speedup X), or in lockstep on perimeter-sim's physics (--physics perimeter-sim)"
         )
     env = "PMAV_ARDUPILOT_SITL" if args.sitl == "ardupilot" else "PMAV_PX4_SITL"
     sitl_dir = args.sitl_dir or os.environ.get(env)
@@ -425,13 +439,23 @@ def _sitl_dir_and_speedup(args: argparse.Namespace) -> tuple[str, float]:
 
 
 def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
-    """``demo --sitl ardupilot|px4 --sitl-dir PATH``: the demo on real SITL binaries."""
+    """``demo --sitl ardupilot|px4 --sitl-dir PATH [--physics perimeter-sim]``: the demo on real SITL binaries."""
     from perimeter_mav.runner.demo import run_sitl_game
 
     sitl_dir, speedup = _sitl_dir_and_speedup(args)
-    what = "ArduCopter + Rover" if args.sitl == "ardupilot" else "PX4 SIH quad + ackermann rover"
+    physics = _physics_options(args, "demo")
+    airframes = None
+    if physics is not None:
+        from mission.firmware import firmware_airframes
+
+        airframes = firmware_airframes()
+        what = "ArduCopter + Rover" if args.sitl == "ardupilot" else "PX4 quad + differential rover"
+        how = f"on perimeter-sim's physics ({physics.fdm}, lockstep, states from the {physics.observe})"
+    else:
+        what = "ArduCopter + Rover" if args.sitl == "ardupilot" else "PX4 SIH quad + ackermann rover"
+        how = f"x{speedup:g}"
     _check_gcs(args)
-    print(f"{scenario.name}: {what} SITL from {sitl_dir}, x{speedup:g}")
+    print(f"{scenario.name}: {what} SITL from {sitl_dir}, {how}")
     rec = _recorder(args, scenario)
     result = _recorded(
         rec,
@@ -445,6 +469,8 @@ def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
             warn=_warn(args),
             tlog=args.tlog,
             gcs=args.gcs,
+            physics=physics,
+            airframes=airframes,
         ),
     )
     if args.rrd:
@@ -576,6 +602,8 @@ def _identify_vehicle(args: argparse.Namespace) -> tuple[str, bool, list[object]
     given = [x for x in (args.vehicle, args.sim, args.sitl) if x]
     if len(given) != 1:
         raise CliError("perimeter-mav identify: give exactly one of --vehicle URL, --sim FDM, --sitl STACK")
+    if not args.sitl:
+        _physics_options(args, "identify")  # (refuses --physics perimeter-sim and its options without --sitl)
     if args.vehicle:
         if args.speedup is not None:
             raise CliError("perimeter-mav identify: --speedup applies to --sim / --sitl (vehicles it starts)")
@@ -592,8 +620,12 @@ def _identify_vehicle(args: argparse.Namespace) -> tuple[str, bool, list[object]
         )
         what = f"perimeter-sim quad ({args.autopilot}, {args.sim}, {'lockstep' if lockstep else f'x{args.speedup:g}'})"
         return proc.url, lockstep, [proc], what
-    if args.lockstep:
-        raise CliError("perimeter-mav identify: --lockstep is perimeter-sim's; real SITL runs in realtime")
+    physics = _physics_options(args, "identify")
+    if args.lockstep and physics is None:
+        raise CliError(
+            "perimeter-mav identify: --lockstep is perimeter-sim's; real SITL runs in realtime, or in lockstep "
+            "on perimeter-sim's physics (--physics perimeter-sim)"
+        )
     from perimeter_mav.runner.sitl import ArduPilotBuild, PX4Build, free_instance, start_ardupilot, start_px4
 
     env = "PMAV_ARDUPILOT_SITL" if args.sitl == "ardupilot" else "PMAV_PX4_SITL"
@@ -602,6 +634,17 @@ def _identify_vehicle(args: argparse.Namespace) -> tuple[str, bool, list[object]
         raise CliError(f"perimeter-mav identify: --sitl {args.sitl} needs --sitl-dir PATH or {env}")
     speedup = 1.0 if args.speedup is None else args.speedup
     home = (-35.363261, 149.165230, 584.0)
+    if physics is not None:
+        from mission.firmware import firmware_airframes
+        from perimeter_mav.runner.firmware import VehicleSpec, start_firmware_vehicles
+
+        spec = VehicleSpec("vehicle", "quad", home, sysid=1)
+        stack: Stack = "ardupilot" if args.sitl == "ardupilot" else "px4"
+        (vehicle,) = start_firmware_vehicles(
+            stack, sitl_dir, [spec], airframes=firmware_airframes(), options=physics
+        )
+        what = f"{'ArduCopter' if stack == 'ardupilot' else 'PX4'} SITL on perimeter-sim's physics ({physics.fdm}, lockstep; {sitl_dir})"
+        return vehicle.url, True, [vehicle], what
     if args.sitl == "ardupilot":
         build = ArduPilotBuild.find(sitl_dir)
         home_txt = f"{home[0]:.9f},{home[1]:.9f},{home[2]:.3f},0"
@@ -637,8 +680,13 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         raise CliError(f"perimeter-mav identify: {exc}") from None
     url, lockstep, procs, what = _identify_vehicle(args)
     print(f"identifying {what}: the game's loop at {cfg.rate_hz:g} Hz, {cfg.speed_mps:g} m/s")
+    from perimeter_mav.runner.firmware import FirmwareVehicle
+
+    firmware = next((p for p in procs if isinstance(p, FirmwareVehicle)), None)
     try:
-        run = identify_on(url, cfg, lockstep=lockstep, log=_log(args), signing_key=args.signing_key)
+        run = identify_on(
+            url, cfg, lockstep=lockstep, log=_log(args), signing_key=args.signing_key, firmware=firmware
+        )
     except (IdentifyError, LinkError) as exc:
         print(f"perimeter-mav identify: {exc}", file=sys.stderr)
         return 1
@@ -754,6 +802,86 @@ def _link_flags(p: argparse.ArgumentParser) -> None:
         "--gcs",
         metavar="URL",
         help="mirror both vehicles to a ground station and route its commands back, e.g. udpout:127.0.0.1:14550",
+    )
+
+
+def _physics_flags(p: argparse.ArgumentParser, *, fdm_wind: bool, seed: bool = True) -> None:
+    """``--physics``: real SITL on its stack's own physics (default) or on perimeter-sim's; and its options."""
+    p.add_argument(
+        "--physics",
+        choices=["sitl", "perimeter-sim"],
+        default="sitl",
+        help="with --sitl: the stack's own simulator (realtime, default) or perimeter-sim's physics driven by "
+        "the firmware's motor outputs (lockstep; docs/firmware-physics.md)",
+    )
+    if fdm_wind:
+        p.add_argument(
+            "--fdm",
+            choices=["native", "jsbsim"],
+            default="native",
+            help="with --physics perimeter-sim: the quadrotor's flight dynamics",
+        )
+        p.add_argument(
+            "--wind", metavar="SPEC", help="with --physics perimeter-sim: wind, e.g. 'steady=3,0,0'"
+        )
+    p.add_argument(
+        "--observe",
+        choices=["firmware", "truth"],
+        default=None,
+        help="with --physics perimeter-sim: states from the firmware's estimate (default ArduPilot) or the "
+        "physics' ground truth (default PX4, whose telemetry timing is not repeatable)",
+    )
+    p.add_argument(
+        "--sensor-noise",
+        metavar="SPEC",
+        help="with --physics perimeter-sim: sensor noise std, e.g. 'accel=0.02,gyro=0.002' (defaults: "
+        "ArduPilot none, PX4 its minimum)",
+    )
+    if seed:
+        p.add_argument("--seed", type=int, default=0, help="with --physics perimeter-sim: the physics' seed")
+
+
+def _physics_options(args: argparse.Namespace, command: str) -> PhysicsOptions | None:
+    """The perimeter-sim physics options of ``--physics perimeter-sim`` (None: the stack's own physics)."""
+    from perimeter_mav.runner.firmware import Observe, PhysicsOptions
+
+    if args.physics != "perimeter-sim":
+        for flag in ("observe", "sensor_noise"):
+            if getattr(args, flag, None) is not None:
+                raise CliError(
+                    f"perimeter-mav {command}: --{flag.replace('_', '-')} needs --physics perimeter-sim"
+                )
+        return None
+    if not args.sitl:
+        raise CliError(
+            f"perimeter-mav {command}: --physics perimeter-sim needs --sitl ardupilot|px4 (the firmware)"
+        )
+    if getattr(args, "speedup", None) is not None:
+        raise CliError(
+            f"perimeter-mav {command}: --physics perimeter-sim runs in lockstep, as fast as the machine allows "
+            "(no --speedup)"
+        )
+    if args.wind:
+        from sim.wind import WindError, parse_wind
+
+        try:
+            parse_wind(args.wind)
+        except WindError as exc:
+            raise CliError(f"perimeter-mav {command}: --wind: {exc}") from None
+    if args.sensor_noise:
+        from sim.bridge.sensors import SensorNoise
+
+        try:
+            SensorNoise.parse(args.sensor_noise)
+        except ValueError as exc:
+            raise CliError(f"perimeter-mav {command}: --sensor-noise: {exc}") from None
+    observe: Observe = args.observe or ("truth" if args.sitl == "px4" else "firmware")
+    return PhysicsOptions(
+        fdm=args.fdm,
+        wind=args.wind,
+        seed=0 if args.seed is None else args.seed,
+        sensor_noise=args.sensor_noise,
+        observe=observe,
     )
 
 
@@ -917,12 +1045,18 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument(
         "--team", metavar="NvM", help="a team game: N defenders against M intruders, drawn (docs/teams.md)"
     )
-    demo.add_argument("--seed", type=int, metavar="S", help="with --team: the configuration's seed")
+    demo.add_argument(
+        "--seed",
+        type=int,
+        metavar="S",
+        help="with --team: the configuration's seed; with --physics perimeter-sim: the physics' seed",
+    )
     demo.add_argument(
         "--scenario",
         metavar="FILE",
         help="any scenario file, one-vs-one or a team (default mission/demo.toml)",
     )
+    _physics_flags(demo, fdm_wind=False, seed=False)
     demo.add_argument("--quiet", action="store_true", help="only the outcome")
     demo.set_defaults(func=_cmd_demo)
 
@@ -974,6 +1108,7 @@ def build_parser() -> argparse.ArgumentParser:
     ident.add_argument(
         "--sitl-dir", metavar="PATH", help="with --sitl: the build (or PMAV_ARDUPILOT_SITL / PMAV_PX4_SITL)"
     )
+    _physics_flags(ident, fdm_wind=True)
     ident.add_argument(
         "--autopilot", choices=["ardupilot", "px4"], default="ardupilot", help="with --sim: flavour"
     )

@@ -41,6 +41,7 @@ def teams_main(args: argparse.Namespace, out_dir: str) -> int:
             ("--fdm", args.fdm != "native"),
             ("--wind", bool(args.wind)),
             ("--sitl-dir", bool(args.sitl_dir)),
+            ("--physics", getattr(args, "physics", "sitl") != "sitl"),
         )
         if given
     ]

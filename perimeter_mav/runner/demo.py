@@ -23,6 +23,7 @@ from perimeter_mav.scenario import Scenario
 from perimeter_mav.telemetry.base import Recorder
 
 if TYPE_CHECKING:
+    from perimeter_mav.runner.firmware import FirmwareAirframes, FirmwareVehicle, Kind, PhysicsOptions, Stack
     from perimeter_mav.runner.sitl import SitlProcess
 
 Sensor = Callable[[LocalState], LocalState]
@@ -82,6 +83,7 @@ def play_on_links(
     sensors: tuple[Sensor | None, Sensor | None] = (None, None),
     tlog: str | Path | None = None,
     gcs: str | None = None,
+    firmware: tuple[FirmwareVehicle, FirmwareVehicle] | None = None,
 ) -> GameResult:
     """Connect to two vehicles and play the scenario; always returns a result.
 
@@ -89,12 +91,15 @@ def play_on_links(
     experiments' seeded position noise. ``tlog``: write every frame of both links there
     (:class:`~perimeter_mav.link.tlog.TlogWriter`); ``gcs``: mirror both vehicles to a ground station at
     that endpoint and route its frames back (:class:`~perimeter_mav.link.router.GcsRouter`).
+    ``firmware``: the two vehicles are real firmware on perimeter-sim's physics (the URLs are their
+    firmware's): the game runs in lockstep through their physics processes' clock links.
     """
     warn_ = warn or log
     d = VehicleLink(defender_url, name="defender", signing_key=signing_key, sensor=sensors[0])
     a: VehicleLink | None = None
     writer: TlogWriter | None = None
     router: GcsRouter | None = None
+    clock_links: list[VehicleLink] = []
     try:
         a = VehicleLink(intruder_url, name="intruder", signing_key=signing_key, sensor=sensors[1])
         attachments: list[Attachment] = []
@@ -106,6 +111,11 @@ def play_on_links(
         if gcs is not None:
             router = GcsRouter(gcs, [d, a], log=warn_)
             attachments.append(router)
+        timebase = None
+        if firmware is not None:
+            from perimeter_mav.runner.firmware import firmware_timebase
+
+            timebase = firmware_timebase(firmware, clock_links)
         runner = GameRunner(
             s,
             d,
@@ -116,6 +126,7 @@ def play_on_links(
             warn=warn,
             center=center,
             attachments=attachments,
+            timebase=timebase,
         )
         result = runner.run()
         result.defender_url, result.intruder_url = defender_url, intruder_url
@@ -134,6 +145,8 @@ def play_on_links(
         d.close()
         if a is not None:
             a.close()
+        for link in clock_links:
+            link.close()
 
 
 def start_sitl_pair(
@@ -285,12 +298,20 @@ def run_sitl_game(
     warn: Callable[[str], None] | None = None,
     tlog: str | Path | None = None,
     gcs: str | None = None,
+    physics: PhysicsOptions | None = None,
+    airframes: FirmwareAirframes | None = None,
 ) -> GameResult:
-    """Play the scenario on real SITL vehicles started from a build, in realtime at ``speedup``.
+    """Play the scenario on real SITL vehicles started from a build.
 
-    ArduPilot: Copter defender and Rover intruder; PX4: SIH quad and ackermann rover. The vehicles are
+    ArduPilot: Copter defender and Rover intruder; PX4: a quad and a rover. On the stack's own physics
+    (``physics`` None: ArduPilot's SITL models, PX4's SIH quad and ackermann rover) in realtime at
+    ``speedup``; or on perimeter-sim's physics (``physics``: its options; ``airframes``: the project's
+    airframe files) in lockstep, as fast as the machine allows (docs/firmware-physics.md). The vehicles are
     always stopped afterwards, Ctrl-C included.
     """
+    if physics is not None:
+        assert airframes is not None, "perimeter-sim's physics needs the project's airframe files"
+        return _run_firmware_game(s, autopilot, sitl_dir, physics, airframes, recorder, log, warn, tlog, gcs)
     d_home, a_home = start_homes(s)
     procs: list[SitlProcess] = []
     try:
@@ -318,3 +339,45 @@ def run_sitl_game(
     finally:
         for p in reversed(procs):
             p.stop()
+
+
+def _run_firmware_game(
+    s: Scenario,
+    autopilot: str,
+    sitl_dir: str | Path,
+    physics: PhysicsOptions,
+    airframes: FirmwareAirframes,
+    recorder: Recorder | None,
+    log: Callable[[str], None],
+    warn: Callable[[str], None] | None,
+    tlog: str | Path | None,
+    gcs: str | None,
+) -> GameResult:
+    """The game on real firmware over perimeter-sim's physics, in lockstep (see :func:`run_sitl_game`)."""
+    from perimeter_mav.runner.firmware import VehicleSpec, start_firmware_vehicles, stop_all
+
+    stack: Stack = "ardupilot" if autopilot == "ardupilot" else "px4"
+    d_home, a_home = start_homes(s)
+    intruder_kind: Kind = "rover" if s.intruder_vehicle == "rover" else "quad"
+    vehicles: list[FirmwareVehicle] = []
+    try:
+        specs = [
+            VehicleSpec("defender", "quad", d_home, sysid=1),
+            VehicleSpec("intruder", intruder_kind, a_home, sysid=2),
+        ]
+        vehicles = start_firmware_vehicles(stack, sitl_dir, specs, airframes=airframes, options=physics)
+        dv, av = vehicles
+        log(
+            f"vehicles up: defender {dv.url} ({dv.ready_line}), intruder {av.url} ({av.ready_line}); "
+            "waiting for them to boot (lockstep)"
+        )
+        result = play_on_links(
+            s, dv.url, av.url, lockstep=True, recorder=recorder, log=log, warn=warn, tlog=tlog, gcs=gcs,
+            firmware=(dv, av),
+        )  # fmt: skip
+        name = f"{autopilot} SITL on perimeter-sim ({physics.fdm})"
+        result.autopilot = {"defender": name, "intruder": name}
+        result.vehicles = {"defender": dv.ready_line, "intruder": av.ready_line}
+        return result
+    finally:
+        stop_all(vehicles)

@@ -19,6 +19,7 @@ from perimeter_mav.runner.mux import Attachment
 from perimeter_mav.runner.session import SessionError
 from perimeter_mav.runner.team_results import duel_result
 from perimeter_mav.runner.team_runner import TeamRunner
+from perimeter_mav.runner.timebase import TimebaseFactory
 from perimeter_mav.scenario import Scenario
 from perimeter_mav.team_scenario import team_from_scenario
 from perimeter_mav.telemetry.base import Recorder
@@ -41,6 +42,7 @@ class GameRunner:
         warn: Callable[[str], None] | None = None,
         center: tuple[float, float, float] | None = None,
         attachments: Sequence[Attachment] = (),
+        timebase: TimebaseFactory | None = None,
     ) -> None:
         """Set up both players; nothing is sent before :meth:`run` (arguments as TeamRunner's)."""
         self.scenario = scenario
@@ -53,6 +55,7 @@ class GameRunner:
             warn=warn,
             center=center,
             attachments=attachments,
+            timebase=timebase,
         )
 
     def run(self) -> GameResult:

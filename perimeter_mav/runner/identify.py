@@ -22,7 +22,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +37,10 @@ from perimeter_mav.runner.mux import Stream
 from perimeter_mav.runner.session import SessionError, VehicleSession, hold_all, run_alone, wait_ready
 from perimeter_mav.runner.stillness import PositionStillness
 from perimeter_mav.runner.ticker import EventLog, Ticker
+from perimeter_mav.runner.timebase import TimebaseFactory
+
+if TYPE_CHECKING:
+    from perimeter_mav.runner.firmware import FirmwareVehicle
 
 FloatArray = NDArray[np.float64]
 
@@ -107,12 +111,13 @@ class IdentifyRunner:
         *,
         lockstep: bool = False,
         log: Callable[[str], None] = print,
+        timebase: TimebaseFactory | None = None,
     ) -> None:
-        """Nothing is sent before :meth:`run`."""
+        """Nothing is sent before :meth:`run`; ``timebase`` as for the game runner (real firmware in lockstep)."""
         self.link = link
         self.cfg = config or IdentifyConfig()
-        self.lockstep = lockstep
-        self.ticker = ticker = Ticker([link], lockstep=lockstep, period_s=self.cfg.dt_s)
+        self.ticker = ticker = Ticker([link], lockstep=lockstep, period_s=self.cfg.dt_s, timebase=timebase)
+        self.lockstep = ticker.lockstep
         self.events = EventLog(lambda: ticker.sim_time_s, log=log)
         self.session = VehicleSession(
             "vehicle", link, ticker, self.events, is_air=None, say_statustexts=False
@@ -174,7 +179,7 @@ class IdentifyRunner:
             raise IdentifyError(f"{self.link.endpoint} is a {self.p.key}: identify flies air vehicles only")
         rate = (
             self.cfg.rate_hz
-            if self.lockstep
+            if self.ticker.timebase.streams_aligned
             else min(max(2.0 * self.cfg.rate_hz, 50.0), self.p.max_stream_hz)
         )
         self.session.request_streams(rate, attitude=False, origin=False)
@@ -359,13 +364,26 @@ def identify_on(
     lockstep: bool = False,
     log: Callable[[str], None] = print,
     signing_key: str | None = None,
+    firmware: FirmwareVehicle | None = None,
 ) -> IdentifyRun:
-    """Connect to the vehicle at ``url`` and fly the identification; the link is always closed."""
+    """Connect to the vehicle at ``url`` and fly the identification; the links are always closed.
+
+    ``firmware``: the vehicle is real firmware on perimeter-sim's physics (``url`` is its firmware's):
+    the flight runs in lockstep through its physics process's clock link.
+    """
     link = VehicleLink(url, name="vehicle", signing_key=signing_key)
+    clock_links: list[VehicleLink] = []
     try:
-        return IdentifyRunner(link, config, lockstep=lockstep, log=log).run()
+        timebase = None
+        if firmware is not None:
+            from perimeter_mav.runner.firmware import firmware_timebase
+
+            timebase = firmware_timebase([firmware], clock_links)
+        return IdentifyRunner(link, config, lockstep=lockstep, log=log, timebase=timebase).run()
     finally:
         link.close()
+        for clock in clock_links:
+            clock.close()
 
 
 def scenario_snippet(model: ClosedLoopModel) -> str:

@@ -46,6 +46,7 @@ from perimeter_mav.runner.supervision import SupervisionError
 from perimeter_mav.runner.team_loop import TeamGameLoop, TeamOutcome, TeamPlayer
 from perimeter_mav.runner.team_results import last_positions, team_result
 from perimeter_mav.runner.ticker import EventLog, Ticker
+from perimeter_mav.runner.timebase import TimebaseFactory
 from perimeter_mav.strategy import Observation, make_strategy
 from perimeter_mav.team_scenario import PlayerSpec, TeamScenario
 from perimeter_mav.telemetry.base import Recorder, TeamRecorderProtocol
@@ -86,12 +87,14 @@ class TeamRunner:
         attachments: Sequence[Attachment] = (),
         separation: SeparationRule | None = None,
         on_vehicle_lost: str | None = None,
+        timebase: TimebaseFactory | None = None,
     ) -> None:
         """Set up every player; nothing is sent before :meth:`run`.
 
         ``links``: every player's vehicle link by the player's name. ``recorder``: the one-vs-one view (a
         1 v 1 game's ticks); ``team_recorder``: the team view (every game's ticks). ``log`` / ``warn``: the
-        event log's lines (``warn`` gets warnings and worse).
+        event log's lines (``warn`` gets warnings and worse). ``timebase`` (optional) makes the run's
+        timebase (real firmware on perimeter-sim's physics: ``FirmwareLockstepTimebase``).
         """
         missing = [p.name for p in ts.players if p.name not in links]
         if missing:
@@ -100,11 +103,15 @@ class TeamRunner:
             )
         s = ts.base
         self.ts = ts
-        self.lockstep = lockstep
         self.center = GeoOrigin(*(center or s.center))
         self.ticker = ticker = Ticker(
-            [links[p.name] for p in ts.players], lockstep=lockstep, period_s=s.dt_s, attachments=attachments
+            [links[p.name] for p in ts.players],
+            lockstep=lockstep,
+            period_s=s.dt_s,
+            attachments=attachments,
+            timebase=timebase,
         )
+        self.lockstep = ticker.lockstep
         self.events = EventLog(
             lambda: ticker.sim_time_s, recorder=_Events(recorder, team_recorder), log=log, warn=warn
         )
@@ -164,7 +171,7 @@ class TeamRunner:
             # than the loop so that a fresh state is always near (as fast as the stack streams).
             rate = (
                 s.loop_rate_hz
-                if self.lockstep
+                if self.ticker.timebase.streams_aligned
                 else min(max(2.0 * s.loop_rate_hz, 50.0), session.profile.max_stream_hz)
             )
             session.request_streams(rate, attitude=True, origin=True)
