@@ -43,6 +43,8 @@ class LinkCounters:
     rx_duplicate: int = 0  # frames dropped as repeats (lockstep replays, duplicated datagrams)
     rx_stale_position: int = 0  # LOCAL_POSITION_NED older than the newest one (reordered)
     tx_messages: int = 0
+    rx_bytes: int = 0  # every byte received (frames, and whatever else arrived)
+    tx_bytes: int = 0  # every byte of the frames sent (deferred ones when they are handed over)
     statustext: list[str] = field(default_factory=list)
 
 
@@ -111,7 +113,9 @@ class MavlinkChannel:
     def _send_frame(self, buf: bytes, defer: bool) -> float:
         """Send (or, with ``defer``, keep) one frame numbered with ``mav.seq``; the number moves on."""
         self.mav.seq = (self.mav.seq + 1) % 256
-        self.counters.tx_messages += 1
+        counters = self.counters
+        counters.tx_messages += 1
+        counters.tx_bytes += len(buf)
         if self.taps:
             self._tap("tx", buf)
         if defer:
@@ -128,6 +132,7 @@ class MavlinkChannel:
     def send_raw(self, frame: bytes) -> None:
         """Send a frame someone else encoded (a ground station's, through a router) as it is; taps see it."""
         self.transport.send(frame)
+        self.counters.tx_bytes += len(frame)
         if self.taps:
             self._tap("tx", frame)
 
@@ -165,6 +170,7 @@ class MavlinkChannel:
         A chunk the parser chokes on is counted and dropped; a UDP datagram that ended inside a frame
         leaves no rest behind (it would swallow the next datagram).
         """
+        self.counters.rx_bytes += len(chunk)
         if self.taps:
             self._tap("rx", chunk)
         try:

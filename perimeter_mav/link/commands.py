@@ -16,6 +16,7 @@ from typing import Any, TypeVar
 
 from perimeter_mav.link.connection import VehicleConnection
 from perimeter_mav.link.errors import CommandRefusedError, CommandTimeoutError, LinkError
+from perimeter_mav.link.telemetry_state import encode_param_value
 from perimeter_mav.mavwire import MAV_CMD_LOCKSTEP_RESET
 from perimeter_mav.mavwire import mavlink2 as M
 
@@ -103,13 +104,21 @@ class CommandLink(VehicleConnection):
         raise self.diagnose_silence(f"{name} after {retries + 1} attempts")
 
     def set_param(self, name: str, value: float, *, timeout_s: float = 1.0, retries: int = 3) -> float:
-        """PARAM_SET and wait for the PARAM_VALUE echo; returns the value the autopilot kept."""
+        """PARAM_SET of the parameter's own type and wait for the PARAM_VALUE echo; the value it kept.
+
+        The type is the one the vehicle reported for it (read first if unknown): PX4 refuses a REAL32 set of
+        an INT32 parameter ("param types mismatch", no answer), and takes integers bytewise
+        (:func:`~perimeter_mav.link.telemetry_state.encode_param_value`).
+        """
+        if name not in self.param_types:
+            self.get_param(name)
+        ptype = self.param_types.get(name, M.MAV_PARAM_TYPE_REAL32)
+        bytewise = self.profile is not None and self.profile.params_bytewise
+        raw = encode_param_value(value, ptype, bytewise=bytewise)
         sysid, compid = self.target
         for _ in range(retries + 1):
             self.params.pop(name, None)
-            self.send(
-                self.mav.param_set_encode(sysid, compid, name.encode(), float(value), M.MAV_PARAM_TYPE_REAL32)
-            )
+            self.send(self.mav.param_set_encode(sysid, compid, name.encode(), raw, ptype))
             got = self._wait_answer(timeout_s, lambda: self.params.get(name))
             if got is not None:
                 return got

@@ -16,7 +16,15 @@ Neither the runner nor the link branches on the flavour; they ask the vehicle's 
   for the stream group that carries the message; PX4 has no such fallback);
 - the speed parameters and their units (ArduCopter WPNAV_SPEED in cm/s, the rest in m/s);
 - the autopilot's own link-loss failsafe, armed for the game when the scenario asks for it
-  (``[control] gcs_failsafe``): ArduPilot FS_GCS_ENABLE (and Rover FS_ACTION), PX4 COM_OBL_RC_ACT.
+  (``[control] gcs_failsafe``): ArduPilot FS_GCS_ENABLE (and Rover FS_ACTION), PX4 COM_OBL_RC_ACT;
+- the fence on the autopilot (:meth:`AutopilotProfile.fence_params`): which parameters enable an uploaded
+  inclusion circle with a ceiling and choose the breach action (ArduPilot FENCE_TYPE bit 2 "polygon",
+  which covers the uploaded circles, FENCE_ALT_MAX, FENCE_ACTION, FENCE_ENABLE last; PX4 GF_ACTION and
+  GF_MAX_VER_DIST, the uploaded circle being always on), and the words it reports a breach in (ArduCopter
+  "Polygon fence breached", PX4 "Geofence: approaching or outside geofence"; ArduPilot Rover says nothing:
+  FENCE_STATUS and SYS_STATUS tell);
+- how integer parameters travel in PARAM_VALUE / PARAM_SET (PX4 bytewise, ArduPilot as a float of the
+  value), and what the preflight reads: the failsafes (RC, GCS, battery) and the GPS limits.
 
 Parameter names are those of ArduPilot 4.7 (``ArduCopter/Parameters.cpp``, ``libraries/AC_WPNav``,
 ``Rover/Parameters.cpp``) and PX4 1.18 (``commander_params.yaml``, ``rovercontrol_params.yaml``).
@@ -25,6 +33,7 @@ Parameter names are those of ArduPilot 4.7 (``ArduCopter/Parameters.cpp``, ``lib
 from __future__ import annotations
 
 import functools
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal, Protocol, cast
@@ -36,6 +45,8 @@ TakeoffKind = Literal["command", "setpoint", "none"]
 SetpointForm = Literal["velocity", "position_velocity"]
 GcsFailsafe = Literal["off", "land", "rtl"]
 GCS_FAILSAFE_CHOICES: tuple[str, ...] = ("off", "land", "rtl")
+FenceAction = Literal["land", "rtl", "hold"]
+FENCE_ACTION_CHOICES: tuple[str, ...] = ("land", "rtl", "hold")
 
 Flavour = Literal["ardupilot", "px4"]
 
@@ -166,6 +177,29 @@ _SLOW_COMMON = (
 
 
 @dataclass(frozen=True, slots=True)
+class FailsafeParam:
+    """One failsafe the preflight reports: its kind, the parameter, and which values mean "off"."""
+
+    kind: str  # "RC", "GCS", "battery", "offboard loss", "EKF"
+    param: str
+    off_values: tuple[float, ...] = (0.0,)
+    words: Mapping[int, str] | None = None  # value -> what it does (None: the number only)
+
+
+@dataclass(frozen=True, slots=True)
+class FenceSetup:
+    """How one stack enables an uploaded inclusion circle with a ceiling, and acts on a breach."""
+
+    action_param: str  # FENCE_ACTION / GF_ACTION
+    actions: Mapping[str, float]  # the scenario's choice -> the parameter's value
+    altitude_param: str | None  # the ceiling above home (None: not for this vehicle)
+    fixed: Mapping[str, float]  # set as they are (ArduPilot FENCE_TYPE)
+    enable_param: str | None  # set to 1 last (None: the uploaded fence is always on)
+    margin_param: str | None  # how far inside the autopilot keeps the vehicle (ArduPilot FENCE_MARGIN)
+    breach_pattern: str  # regular expression of the STATUSTEXT that reports a breach ("" : none)
+
+
+@dataclass(frozen=True, slots=True)
 class AutopilotProfile:
     """How one autopilot and vehicle type is flown (see the module docstring)."""
 
@@ -196,6 +230,14 @@ class AutopilotProfile:
     #: move, before the game (``[intruder] approach_m``); only where its position control can then reach the
     #: start point within the start tolerance (ArduPilot Rover stops within WP_RADIUS, 2 m, of a target)
     line_up: bool = False
+    fence: FenceSetup | None = None  # the fence on the autopilot (None: the runner's own check only)
+    #: integer parameters' bytes in PARAM_VALUE's float (PX4: MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
+    params_bytewise: bool = False
+    failsafes: tuple[FailsafeParam, ...] = ()  # what the preflight reports as on / off
+    hdop_limit_param: str | None = None  # the stack's HDOP limit (ArduPilot GPS_HDOP_GOOD, x100)
+    min_sats_param: str | None = None  # the satellites the estimator needs (PX4 EKF2_REQ_NSATS)
+    #: the battery: (low-voltage threshold of the pack, V), or per cell (PX4: BAT1_V_EMPTY x BAT1_N_CELLS)
+    battery_low_params: tuple[str, ...] = ()
 
     @property
     def flavour(self) -> Flavour:
@@ -210,6 +252,109 @@ class AutopilotProfile:
         """Whether a STATUSTEXT is the autopilot explaining why it cannot arm."""
         return text.startswith(self.prearm_prefixes)
 
+    def is_fence_breach_text(self, text: str) -> bool:
+        """Whether a STATUSTEXT is the autopilot reporting a fence breach (its own words)."""
+        return (
+            self.fence is not None
+            and bool(self.fence.breach_pattern)
+            and _breach_re(self.fence.breach_pattern).search(text) is not None
+        )
+
+    def fence_params(self, action: str, altitude_m: float) -> dict[str, float]:
+        """The parameters that enable the uploaded fence, in the order to set them (the enable last).
+
+        A ceiling ``altitude_m`` above home and ``action`` on a breach; empty without a fence setup.
+        """
+        f = self.fence
+        if f is None:
+            return {}
+        values = dict(f.fixed)
+        if f.altitude_param is not None:
+            values[f.altitude_param] = altitude_m
+        values[f.action_param] = f.actions[action]
+        if f.enable_param is not None:
+            values[f.enable_param] = 1.0
+        return values
+
+
+@functools.lru_cache(maxsize=8)
+def _breach_re(pattern: str) -> re.Pattern[str]:
+    return re.compile(pattern)
+
+
+# ArduPilot: FENCE_TYPE bit 2 ("polygon") enables the uploaded inclusion circles (bit 1 would be FENCE_RADIUS
+# about home), bit 0 the ceiling FENCE_ALT_MAX; the breach is "Polygon fence breached" (AC_Fence.cpp)
+_AP_COPTER_FENCE = FenceSetup(
+    action_param="FENCE_ACTION",
+    actions={"land": 2.0, "rtl": 1.0, "hold": 4.0},  # 4: brake, or land
+    altitude_param="FENCE_ALT_MAX",
+    fixed={"FENCE_TYPE": 5.0},
+    enable_param="FENCE_ENABLE",
+    margin_param="FENCE_MARGIN",
+    breach_pattern=r"fences? breached$",
+)
+_AP_ROVER_FENCE = FenceSetup(
+    action_param="FENCE_ACTION",
+    actions={"land": 2.0, "rtl": 1.0, "hold": 2.0},  # a rover "lands" by holding
+    altitude_param=None,
+    fixed={"FENCE_TYPE": 4.0},
+    enable_param="FENCE_ENABLE",
+    margin_param="FENCE_MARGIN",
+    breach_pattern=r"fences? breached$",  # (Rover says nothing: FENCE_STATUS tells)
+)
+# PX4: an uploaded circle is on as long as it holds home; GF_ACTION 5 land, 3 return, 2 hold (geofenceCheck.cpp)
+_PX4_BREACH = r"^Geofence: (approaching or outside|exceeding)"
+_PX4_MC_FENCE = FenceSetup(
+    action_param="GF_ACTION",
+    actions={"land": 5.0, "rtl": 3.0, "hold": 2.0},
+    altitude_param="GF_MAX_VER_DIST",
+    fixed={},
+    enable_param=None,
+    margin_param=None,
+    breach_pattern=_PX4_BREACH,
+)
+_PX4_ROVER_FENCE = FenceSetup(
+    action_param="GF_ACTION",
+    actions={"land": 2.0, "rtl": 3.0, "hold": 2.0},
+    altitude_param=None,
+    fixed={},
+    enable_param=None,
+    margin_param=None,
+    breach_pattern=_PX4_BREACH,
+)
+_AP_COPTER_FAILSAFES = (
+    FailsafeParam(
+        "RC", "FS_THR_ENABLE", words={1: "RTL", 3: "land", 4: "SmartRTL", 5: "SmartRTL", 7: "brake"}
+    ),
+    FailsafeParam(
+        "GCS", "FS_GCS_ENABLE", words={1: "RTL", 3: "SmartRTL", 4: "SmartRTL", 5: "land", 7: "brake"}
+    ),
+    FailsafeParam("battery", "BATT_FS_LOW_ACT", words={1: "land", 2: "RTL", 3: "SmartRTL", 5: "terminate"}),
+    FailsafeParam("EKF", "FS_EKF_ACTION", words={1: "land", 2: "AltHold", 3: "land"}),
+)
+_AP_ROVER_FAILSAFES = (
+    FailsafeParam("RC", "FS_THR_ENABLE", words={1: "FS_ACTION", 2: "FS_ACTION"}),
+    FailsafeParam("GCS", "FS_GCS_ENABLE", words={1: "FS_ACTION", 2: "FS_ACTION"}),
+    FailsafeParam("battery", "BATT_FS_LOW_ACT", words={1: "RTL", 2: "hold", 3: "SmartRTL", 5: "terminate"}),
+    FailsafeParam(
+        "action", "FS_ACTION", words={1: "RTL", 2: "hold", 3: "SmartRTL", 4: "SmartRTL", 5: "terminate"}
+    ),
+)
+_PX4_FAILSAFES = (
+    FailsafeParam(
+        "RC", "NAV_RCL_ACT", words={1: "hold", 2: "return", 3: "land", 5: "terminate", 6: "disarm"}
+    ),
+    FailsafeParam(
+        "GCS", "NAV_DLL_ACT", words={1: "hold", 2: "return", 3: "land", 5: "terminate", 6: "disarm"}
+    ),
+    FailsafeParam("battery", "COM_LOW_BAT_ACT", words={2: "land", 3: "return, then land"}),
+    FailsafeParam(
+        "offboard loss",
+        "COM_OBL_RC_ACT",
+        off_values=(),
+        words={0: "position", 1: "altitude", 2: "manual", 3: "return", 4: "land", 5: "hold", 6: "terminate"},
+    ),
+)
 
 ARDUPILOT_COPTER = AutopilotProfile(
     key="ardupilot-copter",
@@ -228,6 +373,10 @@ ARDUPILOT_COPTER = AutopilotProfile(
     ekf_status=True,
     data_streams=_ARDUPILOT_DATA_STREAMS,
     slow_streams=_SLOW_COMMON,  # ArduPilot has no ODOMETRY stream (it says "No ap_message for ... 331")
+    fence=_AP_COPTER_FENCE,
+    failsafes=_AP_COPTER_FAILSAFES,
+    hdop_limit_param="GPS_HDOP_GOOD",
+    battery_low_params=("BATT_LOW_VOLT",),
 )
 ARDUPILOT_ROVER = AutopilotProfile(
     key="ardupilot-rover",
@@ -250,6 +399,10 @@ ARDUPILOT_ROVER = AutopilotProfile(
     data_streams=_ARDUPILOT_DATA_STREAMS,
     max_stream_hz=25.0,  # Rover's SCHED_LOOP_RATE is 50 Hz: faster requests are refused as "too fast"
     slow_streams=_SLOW_COMMON,
+    fence=_AP_ROVER_FENCE,
+    failsafes=_AP_ROVER_FAILSAFES,
+    hdop_limit_param="GPS_HDOP_GOOD",
+    battery_low_params=("BATT_LOW_VOLT",),
 )
 PX4_MULTICOPTER = AutopilotProfile(
     key="px4-multicopter",
@@ -270,6 +423,11 @@ PX4_MULTICOPTER = AutopilotProfile(
     # commanded gave 0.74 m/s over ground, 0.62 m/s while turning); a reference position moving at that
     # velocity, with the velocity as feed-forward, gave 0.80 m/s (docs/runner.md, "PX4")
     setpoint_form="position_velocity",
+    fence=_PX4_MC_FENCE,
+    params_bytewise=True,
+    failsafes=_PX4_FAILSAFES,
+    min_sats_param="EKF2_REQ_NSATS",
+    battery_low_params=("BAT1_V_EMPTY", "BAT1_N_CELLS"),
 )
 PX4_ROVER = AutopilotProfile(
     key="px4-rover",
@@ -290,6 +448,11 @@ PX4_ROVER = AutopilotProfile(
     # (RO_SPEED_P 0.001, feed-forward only) drove 1.3 m/s for 0.8 commanded. Velocity, trimmed.
     speed_trim=True,
     line_up=True,  # the SIH ackermann rover lost 3 s turning round at the start without it
+    fence=_PX4_ROVER_FENCE,
+    params_bytewise=True,
+    failsafes=_PX4_FAILSAFES,
+    min_sats_param="EKF2_REQ_NSATS",
+    battery_low_params=("BAT1_V_EMPTY", "BAT1_N_CELLS"),
 )
 PROFILES: dict[str, AutopilotProfile] = {
     p.key: p for p in (ARDUPILOT_COPTER, ARDUPILOT_ROVER, PX4_MULTICOPTER, PX4_ROVER)

@@ -12,8 +12,14 @@ arrived whole). Then, for a message addressed to us (or broadcast), the handler 
 - the heartbeat (mode, armed bit; the vehicle's :class:`~perimeter_mav.link.profiles.AutopilotProfile` and
   mode numbering follow from it), SYS_STATUS (pre-arm health), EXTENDED_SYS_STATE (landed state),
   EKF_STATUS_REPORT, the attitude, the geodetic position, home and origin,
-- COMMAND_ACKs and PARAM_VALUEs for the commands waiting on them, every STATUSTEXT with its severity, and
-  TIMESYNC answers for the vehicle's clock (:mod:`perimeter_mav.link.clocksync`).
+- COMMAND_ACKs and PARAM_VALUEs for the commands waiting on them (a parameter's value decoded by its type:
+  PX4 sends integers bytewise, ArduPilot as a float of the value), the MISSION_* answers for a mission
+  transaction (:mod:`perimeter_mav.link.missions`), every STATUSTEXT with its severity (PX4's chunks of
+  50 characters joined, its trailing tab dropped), and TIMESYNC answers for the vehicle's clock
+  (:mod:`perimeter_mav.link.clocksync`),
+- what a preflight and the fence watch read: GPS_RAW_INT, the battery of SYS_STATUS, ESTIMATOR_STATUS
+  (PX4's estimator flags), FENCE_STATUS (ArduPilot), and a STATUSTEXT in which the autopilot reports a
+  fence breach (its profile's words).
 
 A new message is one handler and one entry of the table. No I/O here: the state can be fed by hand.
 """
@@ -22,6 +28,7 @@ from __future__ import annotations
 
 import collections
 import math
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, Self
@@ -55,6 +62,49 @@ MAX_ABS_VALUE = 1e6  # m, m/s: beyond this a received position or velocity is no
 SEVERITY_NAMES = ("emergency", "alert", "critical", "error", "warning", "notice", "info", "debug")
 #: the message types that carry a target (all others are broadcast)
 TARGETED_TYPES = frozenset(c.msgname for c in M.mavlink_map.values() if "target_system" in c.fieldnames)
+#: the MISSION_* answers a mission transaction waits for (kept in ``mission_inbox``)
+MISSION_ANSWERS = (
+    "MISSION_REQUEST",
+    "MISSION_REQUEST_INT",
+    "MISSION_COUNT",
+    "MISSION_ITEM_INT",
+    "MISSION_ACK",
+)
+STATUSTEXT_CHUNK = 50  # characters of one STATUSTEXT; a longer text comes in chunks sharing an ``id``
+# MAV_PARAM_TYPE -> struct format of the integer a bytewise-encoded value carries in its float's bytes
+_INT_FORMATS = {
+    M.MAV_PARAM_TYPE_UINT8: "<B",
+    M.MAV_PARAM_TYPE_INT8: "<b",
+    M.MAV_PARAM_TYPE_UINT16: "<H",
+    M.MAV_PARAM_TYPE_INT16: "<h",
+    M.MAV_PARAM_TYPE_UINT32: "<I",
+    M.MAV_PARAM_TYPE_INT32: "<i",
+}
+
+
+def decode_param_value(raw: float, param_type: int, *, bytewise: bool) -> float:
+    """A PARAM_VALUE's number: a float as it is, an integer type by the stack's encoding.
+
+    ``bytewise`` (PX4, MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE): the integer's bytes fill the float's
+    four (an INT32 of 2 arrives as the float 2.8e-45); otherwise (ArduPilot, C cast) the float is the value.
+    """
+    fmt = _INT_FORMATS.get(param_type)
+    if fmt is None or not bytewise:
+        return float(raw)
+    four = struct.pack("<f", raw)
+    return float(struct.unpack(fmt, four[: struct.calcsize(fmt)])[0])
+
+
+def encode_param_value(value: float, param_type: int, *, bytewise: bool) -> float:
+    """The float field of a PARAM_SET carrying ``value`` as ``param_type`` (the inverse of the decoding)."""
+    fmt = _INT_FORMATS.get(param_type)
+    if fmt is None:
+        return float(value)
+    as_int = round(value)
+    if not bytewise:
+        return float(as_int)
+    raw = struct.pack(fmt, as_int).ljust(4, b"\0")
+    return float(struct.unpack("<f", raw)[0])
 
 
 def _valid_geo(lat_deg: float, lon_deg: float, alt_m: float) -> bool:
@@ -113,11 +163,21 @@ class StatusText:
 
 @dataclass(frozen=True, slots=True)
 class SysStatus:
-    """SYS_STATUS sensor bitmasks (MAV_SYS_STATUS_SENSOR)."""
+    """SYS_STATUS sensor bitmasks (MAV_SYS_STATUS_SENSOR) and the battery it reports."""
 
     present: int
     enabled: int
     health: int
+    voltage_battery_v: float | None = None  # None: not reported (UINT16_MAX)
+    battery_remaining_pct: int | None = None  # None: not reported (-1)
+
+    def sensor_state(self, bit: int) -> str:
+        """``"absent"``, ``"disabled"``, ``"healthy"`` or ``"unhealthy"``: one sensor bit as the stack says it."""
+        if not self.present & bit:
+            return "absent"
+        if not self.enabled & bit:
+            return "disabled"
+        return "healthy" if self.health & bit else "unhealthy"
 
     @property
     def prearm_ok(self) -> bool | None:
@@ -126,6 +186,38 @@ class SysStatus:
         if not self.present & bit:
             return None
         return bool(self.health & bit)
+
+
+@dataclass(frozen=True, slots=True)
+class GpsFix:
+    """GPS_RAW_INT: fix type (GPS_FIX_TYPE), satellites, HDOP / VDOP (None: unknown), arrival time here."""
+
+    fix_type: int
+    satellites: int | None
+    hdop: float | None
+    vdop: float | None
+    rx_mono_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class FenceStatus:
+    """FENCE_STATUS (ArduPilot): breached now, how often, what (FENCE_BREACH), the mitigation, arrival time."""
+
+    breached: bool
+    breach_count: int
+    breach_type: int
+    mitigation: int  # FENCE_MITIGATE: 0 unknown, 1 none, 2 the autopilot limits the velocity (AC_Avoid)
+    rx_mono_s: float
+
+
+def estimator_trusts_position(flags: int) -> bool:
+    """EKF_STATUS_REPORT / ESTIMATOR_STATUS flags (the same bits): attitude, velocity and an absolute position.
+
+    And none of constant-position mode, uninitialised, GPS glitching.
+    """
+    need = M.EKF_ATTITUDE | M.EKF_VELOCITY_HORIZ | M.EKF_POS_HORIZ_ABS | M.EKF_POS_VERT_ABS
+    bad = M.EKF_CONST_POS_MODE | M.EKF_UNINITIALIZED | M.EKF_GPS_GLITCHING
+    return (flags & need) == need and not flags & bad
 
 
 class TelemetryState:
@@ -167,9 +259,19 @@ class TelemetryState:
         self.sys_status: SysStatus | None = None
         self.landed_state: int | None = None  # MAV_LANDED_STATE of EXTENDED_SYS_STATE
         self.ekf_flags: int | None = None  # EKF_STATUS_REPORT flags (ArduPilot)
+        self.estimator_flags: int | None = None  # ESTIMATOR_STATUS flags (PX4; the same bits)
+        self.estimator_pos_accuracy_m: float | None = None  # ESTIMATOR_STATUS pos_horiz_accuracy
+        self.gps: GpsFix | None = None
+        self.fence_status: FenceStatus | None = None
+        #: the newest STATUSTEXT in which the autopilot reports a fence breach (its profile's words)
+        self.fence_breach_text: StatusText | None = None
         self.statustexts: collections.deque[StatusText] = collections.deque(maxlen=200)
+        self._chunks: tuple[int, int, list[str]] | None = None  # a chunked STATUSTEXT: id, severity, parts
         self.acks: dict[int, list[Message]] = {}
         self.params: dict[str, float] = {}
+        self.param_types: dict[str, int] = {}  # MAV_PARAM_TYPE of each parameter read
+        #: MISSION_* answers to us, oldest first (a mission transaction takes them: link.missions)
+        self.mission_inbox: collections.deque[Message] = collections.deque(maxlen=64)
         self.last_rx_s = clock()
         self.clock_sync = ClockSync()
         #: called with every decoded message from the vehicle
@@ -310,10 +412,13 @@ class TelemetryState:
             self.counters.rx_bad += 1
 
     def _on_sys_status(self, msg: Message, now: float) -> None:
+        mv, remaining = msg.voltage_battery, msg.battery_remaining
         self.sys_status = SysStatus(
             msg.onboard_control_sensors_present,
             msg.onboard_control_sensors_enabled,
             msg.onboard_control_sensors_health,
+            None if mv == 65535 else mv / 1000.0,
+            None if remaining < 0 else int(remaining),
         )
 
     def _on_extended_sys_state(self, msg: Message, now: float) -> None:
@@ -322,18 +427,65 @@ class TelemetryState:
     def _on_ekf_status_report(self, msg: Message, now: float) -> None:
         self.ekf_flags = int(msg.flags)
 
+    def _on_estimator_status(self, msg: Message, now: float) -> None:
+        self.estimator_flags = int(msg.flags)
+        self.estimator_pos_accuracy_m = float(msg.pos_horiz_accuracy)
+
+    def _on_gps_raw_int(self, msg: Message, now: float) -> None:
+        sats = int(msg.satellites_visible)
+        self.gps = GpsFix(
+            int(msg.fix_type),
+            None if sats == 255 else sats,
+            None if msg.eph == 65535 else msg.eph / 100.0,
+            None if msg.epv == 65535 else msg.epv / 100.0,
+            now,
+        )
+
+    def _on_fence_status(self, msg: Message, now: float) -> None:
+        self.fence_status = FenceStatus(
+            bool(msg.breach_status),
+            int(msg.breach_count),
+            int(msg.breach_type),
+            int(msg.breach_mitigation),
+            now,
+        )
+
+    def _on_mission_answer(self, msg: Message, now: float) -> None:
+        self.mission_inbox.append(msg)
+
     def _on_timesync(self, msg: Message, now: float) -> None:
         if msg.tc1 != 0:
             self.clock_sync.on_reply(msg.tc1, msg.ts1, now)
 
     def _on_param_value(self, msg: Message, now: float) -> None:
-        self.params[msg.param_id] = float(msg.param_value)
+        ptype = int(msg.param_type)
+        bytewise = self.profile is not None and self.profile.params_bytewise
+        self.param_types[msg.param_id] = ptype
+        self.params[msg.param_id] = decode_param_value(msg.param_value, ptype, bytewise=bytewise)
 
     def _on_statustext(self: Self, msg: Message, now: float) -> None:
-        st = StatusText(int(msg.severity), str(msg.text), now)
+        text, severity, chunk_id = str(msg.text), int(msg.severity), int(getattr(msg, "id", 0))
+        pending = self._chunks
+        if pending is not None and pending[0] != chunk_id:  # a chunked text whose last part never came
+            self._chunks = None
+            self._keep_statustext(pending[1], "".join(pending[2]), now)
+        if chunk_id:  # PX4: a text over 50 characters, in parts sharing an id; the last one is shorter
+            parts = self._chunks[2] if self._chunks is not None else []
+            parts.append(text)
+            if len(text) >= STATUSTEXT_CHUNK:
+                self._chunks = (chunk_id, severity, parts)
+                return
+            self._chunks = None
+            text = "".join(parts)
+        self._keep_statustext(severity, text, now)
+
+    def _keep_statustext(self: Self, severity: int, text: str, now: float) -> None:
+        st = StatusText(severity, text.rstrip(), now)  # PX4 ends most of its texts with a tab
         self.statustexts.append(st)
         self.counters.statustext.append(st.text)
         del self.counters.statustext[:-50]
+        if self.profile is not None and self.profile.is_fence_breach_text(st.text):
+            self.fence_breach_text = st
         if self.on_statustext is not None:
             self.on_statustext(self, st)
 
@@ -349,9 +501,13 @@ class TelemetryState:
         "SYS_STATUS": _on_sys_status,
         "EXTENDED_SYS_STATE": _on_extended_sys_state,
         "EKF_STATUS_REPORT": _on_ekf_status_report,
+        "ESTIMATOR_STATUS": _on_estimator_status,
+        "GPS_RAW_INT": _on_gps_raw_int,
+        "FENCE_STATUS": _on_fence_status,
         "TIMESYNC": _on_timesync,
         "PARAM_VALUE": _on_param_value,
         "STATUSTEXT": _on_statustext,
+        **dict.fromkeys(MISSION_ANSWERS, _on_mission_answer),
     }
 
     # ----------------------------------------------------------------- what it adds up to
@@ -424,11 +580,7 @@ class TelemetryState:
     @property
     def ekf_has_position(self) -> bool | None:
         """Whether the EKF reports an absolute position it trusts (None: no EKF_STATUS_REPORT seen)."""
-        if self.ekf_flags is None:
-            return None
-        need = M.EKF_ATTITUDE | M.EKF_VELOCITY_HORIZ | M.EKF_POS_HORIZ_ABS | M.EKF_POS_VERT_ABS
-        bad = M.EKF_CONST_POS_MODE | M.EKF_UNINITIALIZED | M.EKF_GPS_GLITCHING
-        return (self.ekf_flags & need) == need and not self.ekf_flags & bad
+        return None if self.ekf_flags is None else estimator_trusts_position(self.ekf_flags)
 
     def vehicle_time_s(self) -> float | None:
         """The vehicle's boot clock now, estimated from TIMESYNC (None before the first answer)."""

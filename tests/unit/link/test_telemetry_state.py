@@ -144,3 +144,55 @@ def test_a_stack_without_a_profile_is_numbered_as_ardupilot_numbers_it():
 def test_every_handler_is_of_a_message_of_the_dialect():
     names = {c.msgname for c in M.mavlink_map.values()}
     assert set(TelemetryState.HANDLERS) <= names
+
+
+def test_param_values_decoded_by_type_and_the_stacks_integer_encoding():
+    from perimeter_mav.link.telemetry_state import decode_param_value, encode_param_value
+
+    for bytewise in (True, False):
+        for value, ptype in ((2.0, M.MAV_PARAM_TYPE_INT32), (-7.0, M.MAV_PARAM_TYPE_INT32), (200.0, M.MAV_PARAM_TYPE_UINT8),
+                             (1.6, M.MAV_PARAM_TYPE_REAL32)):  # fmt: skip
+            raw = encode_param_value(value, ptype, bytewise=bytewise)
+            assert decode_param_value(raw, ptype, bytewise=bytewise) == pytest.approx(value)
+    assert encode_param_value(2, M.MAV_PARAM_TYPE_INT32, bytewise=True) == pytest.approx(2.8e-45, rel=0.01)
+    s, v = state(), Vehicle()
+    s.handle(v.heartbeat(autopilot=M.MAV_AUTOPILOT_PX4, custom_mode=6 << 16))
+    raw = encode_param_value(3, M.MAV_PARAM_TYPE_INT32, bytewise=True)
+    s.handle(v.msg(M.MAVLink_param_value_message(b"GF_ACTION", raw, M.MAV_PARAM_TYPE_INT32, 10, 3)))
+    assert s.params["GF_ACTION"] == 3.0 and s.param_types["GF_ACTION"] == M.MAV_PARAM_TYPE_INT32
+
+
+def test_px4_chunked_statustext_is_joined_and_its_tab_dropped():
+    s, v = state(), Vehicle()
+    s.handle(v.heartbeat(autopilot=M.MAV_AUTOPILOT_PX4, custom_mode=6 << 16))
+    s.handle(
+        v.msg(M.MAVLink_statustext_message(2, b"Arming denied: Resolve system health failures firs", 7, 0))
+    )
+    assert not s.statustexts  # the first chunk waits for the rest
+    s.handle(v.msg(M.MAVLink_statustext_message(2, b"t\t", 7, 1)))
+    s.handle(v.msg(M.MAVLink_statustext_message(6, b"Failsafe activated\t")))
+    assert [st.text for st in s.statustexts] == [
+        "Arming denied: Resolve system health failures first",
+        "Failsafe activated",
+    ]
+
+
+def test_fence_breach_words_gps_and_fence_status_are_kept():
+    s, v = state(), Vehicle()
+    s.handle(v.heartbeat())
+    s.handle(v.msg(M.MAVLink_statustext_message(5, b"Fence breach cleared")))
+    assert s.fence_breach_text is None
+    s.handle(v.msg(M.MAVLink_statustext_message(5, b"Max Alt and Polygon fences breached")))
+    assert (
+        s.fence_breach_text is not None and s.fence_breach_text.text == "Max Alt and Polygon fences breached"
+    )
+    s.handle(
+        v.msg(M.MAVLink_fence_status_message(1, 2, M.FENCE_BREACH_BOUNDARY, 1234, M.FENCE_MITIGATE_NONE))
+    )
+    assert s.fence_status is not None and s.fence_status.breached and s.fence_status.breach_count == 2
+    s.handle(v.msg(M.MAVLink_gps_raw_int_message(0, 3, 0, 0, 0, 121, 200, 0, 0, 10)))
+    assert s.gps is not None and (s.gps.fix_type, s.gps.satellites, s.gps.hdop) == (3, 10, 1.21)
+    px4 = state()
+    px4.handle(v.heartbeat(autopilot=M.MAV_AUTOPILOT_PX4, custom_mode=6 << 16))
+    px4.handle(v.msg(M.MAVLink_statustext_message(2, b"Geofence: approaching or outside geofence")))
+    assert px4.fence_breach_text is not None
