@@ -142,6 +142,9 @@ class _Peer:
     streams: StreamSchedule
     fixed: bool = False
     last_rx_s: float = 0.0
+    gcs_heartbeat_s: float = (
+        -math.inf
+    )  # sim time of this link's last GCS heartbeat (PX4 sends texts after one)
     last_setpoint_stamp: int = 0  # time_boot_ms of the newest position target from this link
     outbox: list[bytes] = field(default_factory=list)  # frames not sent yet (see VehicleServer._flush)
     burst: list[bytes] | None = None  # frames of the lockstep interval being sent (None: not recording)
@@ -233,8 +236,15 @@ class VehicleEndpoint:
         )
 
     def _send_peer(self, addr: Address, peer: _Peer, msgs: Iterable[mav.MAVLink_message]) -> None:
-        """Pack ``msgs`` with the link's own sequence numbers and queue them for it (see ``_flush``)."""
+        """Pack ``msgs`` with the link's own sequence numbers and queue them for it (see ``_flush``).
+
+        PX4 sends STATUSTEXT only to a link that sent a GCS heartbeat lately (``statustext_gcs_window_s``).
+        """
+        window = self.autopilot.flavour.statustext_gcs_window_s
+        quiet = window < math.inf and self.autopilot.t_s - peer.gcs_heartbeat_s > window
         for m in msgs:
+            if quiet and m.get_msgId() == mav.MAVLINK_MSG_ID_STATUSTEXT:
+                continue
             try:
                 buf = peer.encoder.pack(m)
             except (struct.error, ValueError, OverflowError, TypeError):
@@ -378,6 +388,8 @@ class VehicleEndpoint:
         self._send_all(self.protocol.drain_statustexts())
 
     def _dispatch(self, msg: mav.MAVLink_message, addr: Address, peer: _Peer) -> None:
+        if msg.get_msgId() == mav.MAVLINK_MSG_ID_HEARTBEAT and msg.type == mav.MAV_TYPE_GCS:
+            peer.gcs_heartbeat_s = self.autopilot.t_s
         if self.lockstep and msg.get_type().startswith("SET_POSITION_TARGET_"):
             # lockstep: a target older than one already applied from this link (reordered or repeated
             # delivery) is dropped, so that losses and duplicates cannot change the run

@@ -91,7 +91,17 @@ def start_sim() -> Iterator:
 class LockstepLink:
     """A minimal client of the lockstep protocol over a raw UDP socket and pymavlink's codec."""
 
-    def __init__(self, port: int, *, sysid: int = 1, src_system: int = 255, signing_key: bytes | None = None):
+    def __init__(
+        self,
+        port: int,
+        *,
+        sysid: int = 1,
+        src_system: int = 255,
+        signing_key: bytes | None = None,
+        gcs_heartbeat: bool = False,
+    ):
+        """``gcs_heartbeat``: a ground station's HEARTBEAT before every command (PX4 sends its STATUSTEXTs
+        only to a link that sent one within 2.5 s)."""
         from pymavlink.dialects.v20 import ardupilotmega as mav
 
         self.mav_mod = mav
@@ -111,6 +121,7 @@ class LockstepLink:
             self.mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
         self.raw: list[bytes] = []
         self._pending: list = []  # messages received, not yet returned
+        self.gcs_heartbeat = gcs_heartbeat
 
     def send(self, msg) -> None:
         """Pack and send one message."""
@@ -148,6 +159,9 @@ class LockstepLink:
     def command(self, command: int, *params: float) -> tuple[object, list]:
         """COMMAND_LONG; returns (ack, messages received up to it)."""
         p = [*params, *([0.0] * (7 - len(params)))]
+        if self.gcs_heartbeat:
+            m = self.mav_mod
+            self.send(m.MAVLink_heartbeat_message(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3))
         self.send(self.mav_mod.MAVLink_command_long_message(self.sysid, 1, command, 0, *p))
         msgs = self.recv_all(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command)
         return msgs[-1], msgs

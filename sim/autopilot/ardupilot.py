@@ -61,14 +61,35 @@ _COMMON = (
     ParamSpec("FS_GCS_ENABLE", 0, True, 0, 7, doc="GCS heartbeat failsafe: 0 off, 1-3,6 RTL, 4,5,7 LAND"),
     ParamSpec("FS_GCS_TIMEOUT", 5.0, False, 2, 120, doc="GCS failsafe timeout, s"),
     ParamSpec("FENCE_ENABLE", 0, True, 0, 1, doc="geofence on/off"),
-    ParamSpec("FENCE_TYPE", 7, True, 0, 15, doc="bit 0 max altitude, bit 1 circle about home"),
+    ParamSpec(
+        "FENCE_TYPE", 7, True, 0, 15, doc="bit 0 max altitude, bit 1 circle about home, bit 2 uploaded items"
+    ),
     ParamSpec("FENCE_RADIUS", 300.0, False, 30, 10000, doc="circular fence radius about home, m"),
     ParamSpec("FENCE_ALT_MAX", 100.0, False, 10, 1000, doc="fence maximum altitude above home, m"),
     ParamSpec("FENCE_ACTION", 1, True, 0, 7, doc="breach action: 0 report, 1 RTL, 2 LAND, 4 BRAKE"),
+    ParamSpec("FENCE_MARGIN", 2.0, False, 1, 10, doc="distance avoidance keeps from the fence, m"),
+    ParamSpec(
+        "AVOID_ENABLE", 3, True, 0, 7, doc="bit 0: stop velocity targets FENCE_MARGIN inside the fence"
+    ),
+    ParamSpec("FS_THR_ENABLE", 1, True, 0, 7, doc="RC (throttle) failsafe; no RC here: never triggers"),
+    ParamSpec("FS_EKF_ACTION", 1, True, 0, 3, doc="EKF failsafe: 1 land, 2 AltHold, 3 land always"),
+    ParamSpec("BATT_MONITOR", 4, True, 0, 30, doc="battery monitor type (4: analog voltage and current)"),
+    ParamSpec(
+        "BATT_CAPACITY", 3300, True, 0, 1000000, doc="battery capacity, mAh (remaining % counts from it)"
+    ),
+    ParamSpec("BATT_FS_LOW_ACT", 0, True, 0, 7, doc="low-battery failsafe action: 0 none, 1 land, 2 RTL"),
+    ParamSpec("GPS_HDOP_GOOD", 140, True, 100, 900, doc="pre-arm HDOP limit x 100"),
+    ParamSpec("SIM_GPS1_ENABLE", 1, True, 0, 1, doc="the simulated GPS on (0: no fix, 3 satellites)"),
+    ParamSpec("SIM_GPS1_NUMSATS", 14, True, 0, 50, doc="satellites the simulated GPS sees"),
+    ParamSpec("SIM_GPS1_HDOP", 0.7, False, 0.1, 100, doc="perimeter-sim: the simulated GPS's HDOP"),
+    ParamSpec(
+        "SIM_BATT_VOLTAGE", 0.0, False, 0, 100, doc="perimeter-sim: reported pack voltage (0: the model's)"
+    ),
 )
 
 COPTER_PARAMS = (
     *_COMMON,
+    ParamSpec("BATT_LOW_VOLT", 10.5, False, 0, 100, doc="low-battery voltage of the pack, V (0 off)"),
     ParamSpec("WPNAV_SPEED", 1000.0, False, 10, 2000, "max_speed_xy_mps", 0.01, "horizontal speed, cm/s"),
     ParamSpec("WPNAV_SPEED_UP", 250.0, False, 10, 1000, "max_speed_up_mps", 0.01, "climb speed, cm/s"),
     ParamSpec("WPNAV_SPEED_DN", 150.0, False, 10, 500, "max_speed_down_mps", 0.01, "descent speed, cm/s"),
@@ -84,8 +105,9 @@ COPTER_PARAMS = (
 )
 ROVER_PARAMS = (
     *_COMMON,
+    ParamSpec("BATT_LOW_VOLT", 0.0, False, 0, 100, doc="low-battery voltage of the pack, V (0 off)"),
     ParamSpec(
-        "FS_ACTION", 2, True, 0, 4, doc="Rover failsafe action: 0 nothing, 1 RTL, 2 hold, 3/4 SmartRTL"
+        "FS_ACTION", 2, True, 0, 6, doc="Rover failsafe action: 0 nothing, 1 RTL, 2 hold, 3/4 SmartRTL"
     ),
     ParamSpec("CRUISE_SPEED", 2.0, False, 0.1, 100, "max_speed_mps", 1.0, "speed, m/s"),
     ParamSpec("ATC_ACCEL_MAX", 1.0, False, 0.1, 10, "max_accel_mps2", 1.0, "acceleration, m/s/s"),
@@ -125,6 +147,19 @@ class ArduPilotFlavour(Flavour):
     text_disarm_in_air = "Disarm: vehicle in air"
     text_landed = "Land complete"
     text_fence_cleared = "Fence breach cleared"
+    reports_fence_status = True
+    fence_recovery_text = "Manual recovery started"
+    fence_give_up_m = 100.0  # AC_FENCE_GIVE_UP_DISTANCE: further out it lands (Copter) / holds (Rover)
+    mission_request_id = mav.MAVLINK_MSG_ID_MISSION_REQUEST  # the deprecated one (MissionItemProtocol.cpp)
+    mission_busy_result = mav.MAV_MISSION_DENIED
+    mission_frame_back = "zero"
+    mission_says_errors = True
+
+    def __init__(self, kind: str):
+        super().__init__(kind)
+        self.fence_check_period_s = 0.04 if kind == "quad" else 0.1  # Copter 25 Hz, Rover 10 Hz
+        if kind == "rover":
+            self.text_fence_cleared = ""  # Rover says nothing of its fence
 
     def _modes(self) -> list[ModeSpec]:
         return list(COPTER_MODES if self.kind == "quad" else ROVER_MODES)
@@ -157,18 +192,36 @@ class ArduPilotFlavour(Flavour):
         return math.inf, FailsafeAction.NONE
 
     def fence(self, params: ParamTable) -> FenceConfig:
-        """FENCE_ENABLE / FENCE_TYPE / FENCE_RADIUS / FENCE_ALT_MAX / FENCE_ACTION."""
+        """FENCE_ENABLE / FENCE_TYPE / FENCE_RADIUS / FENCE_ALT_MAX / FENCE_ACTION / FENCE_MARGIN / AVOID_ENABLE.
+
+        FENCE_ACTION on Copter: 0 report, 1 RTL, 2 land, 3 SmartRTL (here RTL), 4 brake, 5 SmartRTL or land
+        (here land); on Rover: 0 report, 1 RTL, 2 hold, 3 / 4 SmartRTL (here RTL), 5 terminate, 6 hold.
+        """
         ftype = int(params.get("FENCE_TYPE"))
-        action = {0: FailsafeAction.WARN, 2: FailsafeAction.LAND, 4: FailsafeAction.HOLD}.get(
-            int(params.get("FENCE_ACTION")), FailsafeAction.RTL
-        )
-        if self.kind == "rover" and action is FailsafeAction.LAND:
-            action = FailsafeAction.HOLD
+        code = int(params.get("FENCE_ACTION"))
+        if self.kind == "quad":
+            table = {
+                0: FailsafeAction.WARN,
+                2: FailsafeAction.LAND,
+                4: FailsafeAction.HOLD,
+                5: FailsafeAction.LAND,
+            }
+        else:
+            table = {
+                0: FailsafeAction.WARN,
+                2: FailsafeAction.HOLD,
+                5: FailsafeAction.TERMINATE,
+                6: FailsafeAction.HOLD,
+            }
+        on = params.get("FENCE_ENABLE") >= 1
         return FenceConfig(
-            enabled=params.get("FENCE_ENABLE") >= 1,
+            enabled=on,
             radius_m=params.get("FENCE_RADIUS") if ftype & 2 else 0.0,
             alt_max_m=params.get("FENCE_ALT_MAX") if (ftype & 1 and self.kind == "quad") else 0.0,
-            action=action,
+            action=table.get(code, FailsafeAction.RTL),
+            items=on and bool(ftype & 4),
+            margin_m=params.get("FENCE_MARGIN"),
+            avoid=bool(int(params.get("AVOID_ENABLE")) & 1),
         )
 
     def gcs_failsafe(self, params: ParamTable) -> tuple[int, float, FailsafeAction]:
@@ -185,6 +238,29 @@ class ArduPilotFlavour(Flavour):
         else:
             action = FailsafeAction.RTL
         return int(params.get("SYSID_MYGCS")), params.get("FS_GCS_TIMEOUT"), action
+
+    def gps(self, params: ParamTable) -> tuple[bool, int, float]:
+        """SIM_GPS1_ENABLE (0: no fix, 3 satellites, as SITL), SIM_GPS1_NUMSATS, SIM_GPS1_HDOP."""
+        if params.get("SIM_GPS1_ENABLE") < 1:
+            return False, 3, 100.0
+        return True, int(params.get("SIM_GPS1_NUMSATS")), params.get("SIM_GPS1_HDOP")
+
+    def battery(
+        self, params: ParamTable, failed: bool, cells: int
+    ) -> tuple[float | None, int | None, str | None]:
+        """SIM_BATT_VOLTAGE (0: the model's): the reported voltage; below BATT_LOW_VOLT pre-arm fails.
+
+        Remaining % is ArduPilot's coulomb count from BATT_CAPACITY, which a voltage does not change.
+        """
+        v = params.get("SIM_BATT_VOLTAGE")
+        low = params.get("BATT_LOW_VOLT")
+        if v > 0 and low > 0 and v < low:
+            return v, None, "Battery 1 low voltage failsafe"
+        return (v if v > 0 else None), None, None
+
+    def text_gps_prearm(self) -> str:
+        """ArduPilot's words without a fix."""
+        return "GPS 1: Bad fix"
 
     def takeoff_alt_default_m(self, params: ParamTable) -> float:
         """ArduPilot needs param7; a zero/NaN altitude falls back to 1 m (PILOT_TKOFF_ALT-like)."""
@@ -221,9 +297,16 @@ class ArduPilotFlavour(Flavour):
         """The same words for an automatic disarm (DISARM_DELAY, after LAND)."""
         return "Disarming motors"
 
-    def text_fence_breached(self, what: str) -> str:
-        """ArduPilot style."""
-        return f"Fence breached ({what})"
+    def text_fence_breached(self, names: list[str]) -> list[tuple[int, str]]:
+        """Copter: NOTICE "Polygon fence breached", "Max Alt and Polygon fences breached".
+
+        As AC_Fence's print_fence_message; Rover says nothing (its FENCE_STATUS and SYS_STATUS do).
+        """
+        if self.kind == "rover" or not names:
+            return []
+        joined = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+        plural = "s" if len(names) > 1 else ""
+        return [(mav.MAV_SEVERITY_NOTICE, f"{joined} fence{plural} breached")]
 
     def speed_param(self) -> tuple[str, float]:
         """WPNAV_SPEED (cm/s) on Copter, CRUISE_SPEED (m/s) on Rover."""

@@ -28,12 +28,19 @@ class ArmingRules:
         ap = self.autopilot
         if "ARMING_CHECK" in ap.params and ap.params.get("ARMING_CHECK") == 0:
             return None
+        fl = ap.flavour
         if not ap.ready:
-            return ap.flavour.text_ekf_not_ready
+            return fl.text_ekf_not_ready
+        if not ap.gps_fix():
+            return fl.text_gps_prearm()
+        battery = fl.battery(ap.params, ap.battery_failed, 4 if ap.kind == "quad" else 3)[2]
+        if battery is not None:
+            return battery
         if not ap.mode.can_arm:
             return f"Mode {ap.mode.name} not armable"
-        if ap.failsafes.outside_fence(ap.state.pos_ned_m):
-            return "vehicle outside fence"
+        names = ap.geofence.breached_names(ap.state.pos_ned_m, ap.failsafe_params().fence)
+        if names:
+            return f"Vehicle breaching {names[-1]} fence"
         return None
 
     def run_prearm_checks(self) -> Outcome:

@@ -67,6 +67,7 @@ class Commands:
             mav.MAV_CMD_GET_HOME_POSITION: self._get_home_position,
             mav.MAV_CMD_SET_MESSAGE_INTERVAL: streams.set_message_interval,
             mav.MAV_CMD_GET_MESSAGE_INTERVAL: streams.get_message_interval,
+            mav.MAV_CMD_INJECT_FAILURE: self._inject_failure,
         }
 
     # -- the two messages ---------------------------------------------------------------------------------
@@ -200,6 +201,24 @@ class Commands:
         if name is None:
             return ack(ap, msg, cmd, mav.MAV_RESULT_UNSUPPORTED), None
         ap.set_param(name, 1 if p[0] >= 0.5 else 0)
+        return ack(ap, msg, cmd, mav.MAV_RESULT_ACCEPTED), None
+
+    def _inject_failure(
+        self, msg: mav.MAVLink_message, p: tuple[float, ...], frame: int | None, streams: StreamSchedule
+    ) -> Handled:
+        """INJECT_FAILURE (PX4, with SYS_FAILURE_EN): the battery OFF reads empty (3.6 V a cell, 0 %), OK again."""
+        ap = self.autopilot
+        cmd = mav.MAV_CMD_INJECT_FAILURE
+        if not ap.flavour.failure_injection:
+            return ack(ap, msg, cmd, mav.MAV_RESULT_UNSUPPORTED), None
+        if ap.params.get("SYS_FAILURE_EN") < 1:
+            return ack(ap, msg, cmd, Outcome(mav.MAV_RESULT_DENIED, "Failure injection disabled")), None
+        unit, kind = param_int(p[0], -1), param_int(p[1], -1)
+        if unit != mav.FAILURE_UNIT_SYSTEM_BATTERY or kind not in (mav.FAILURE_TYPE_OK, mav.FAILURE_TYPE_OFF):
+            return ack(ap, msg, cmd, mav.MAV_RESULT_UNSUPPORTED), None
+        ap.battery_failed = kind == mav.FAILURE_TYPE_OFF
+        if ap.battery_failed:
+            ap.say("Low battery\t", mav.MAV_SEVERITY_WARNING)
         return ack(ap, msg, cmd, mav.MAV_RESULT_ACCEPTED), None
 
     def _run_prearm_checks(

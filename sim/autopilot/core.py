@@ -14,6 +14,7 @@ its rooms; numbering and semantics per stack in the flavour.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -23,6 +24,7 @@ import numpy as np
 from perimeter_mav.mavwire import mavlink2 as mav
 from sim.autopilot.arming import ArmingRules
 from sim.autopilot.failsafes import Failsafes
+from sim.autopilot.fence import Geofence
 from sim.autopilot.flavour import (
     Behaviour,
     Flavour,
@@ -68,6 +70,7 @@ class Autopilot:
         self.params = ParamTable(flavour.param_specs())
         self.tick_index = 0
         self.statustexts: list[tuple[int, str]] = []  # (severity, text) queued for the next emit
+        self.statustext_id = 0  # the id of the last chunked STATUSTEXT (PX4)
         self.failsafe: str | None = None  # the failsafe in force, in words (None: none)
         # modes (modes.py) and arming (arming.py)
         self.mode: ModeSpec = flavour.initial_mode
@@ -97,10 +100,13 @@ class Autopilot:
         self.target: GuidedTarget | None = None
         self.target_timed_out = False
         self.setpoint_times_s: deque[float] = deque(maxlen=4)
-        # failsafes (failsafes.py)
+        # failsafes (failsafes.py) and the geofence (fence.py)
         self.fence_breached = False
         self.gcs_last_s: float | None = None
         self.gcs_failsafe_active = False
+        self.battery_failed = False  # PX4: MAV_CMD_INJECT_FAILURE of the battery (it reads empty)
+        #: message ids to send every link once, now (FENCE_STATUS on a new breach)
+        self.announce: list[int] = []
         # caches: the model's state this tick, values derived from the parameters
         self._state: VehicleState | None = None
         self._param_cache: dict[str, tuple[int, Any]] = {}
@@ -110,6 +116,7 @@ class Autopilot:
         self.flight = FlightPhases(self)
         self.guided = GuidedTargets(self)
         self.failsafes = Failsafes(self)
+        self.geofence = Geofence(self)
         self.push_model_params()
         self.model.command(self.reference)
 
@@ -169,6 +176,20 @@ class Autopilot:
                 self.derived(fl.fence),
             )
         return cfg
+
+    def gps_fix(self) -> bool:
+        """The simulated GPS has a 3D fix (by the stack's SIM_* parameters)."""
+        return self.derived(self.flavour.gps)[0]
+
+    def gps_quality(self) -> tuple[int, float]:
+        """Satellites and HDOP of the simulated GPS."""
+        _, sats, hdop = self.derived(self.flavour.gps)
+        return sats, hdop
+
+    def battery_override(self, cells: int) -> tuple[float | None, int | None]:
+        """The battery voltage and remaining % the stack's knobs report instead of the model's (None: the model's)."""
+        v, pct, _ = self.flavour.battery(self.params, self.battery_failed, cells)
+        return v, pct
 
     # -- what the heartbeat says -------------------------------------------------------------------------
     def base_mode(self) -> int:
@@ -376,8 +397,9 @@ class Autopilot:
         """How many of the next ``limit`` ticks this tick's model call may take along (see :meth:`step`).
 
         Each tick is checked as :meth:`step` would run it: flying in the guided mode (armed, no take-off or
-        landing phase, no new reference, nothing queued to say, the estimator ready), no geofence (it
-        depends on the position at each tick), the ground out of reach (multicopter), no setpoint-loss or
+        landing phase, no new reference, nothing queued to say, the estimator ready), no geofence check or end
+        of a PX4 failsafe hold among them and no avoidance within reach (fence.py), the ground out of reach
+        (multicopter), no setpoint-loss or
         guided-target timeout, and no GCS failsafe change (no telemetry due: the caller's ``limit``).
         """
         if (
@@ -391,8 +413,10 @@ class Autopilot:
         ):
             return 0
         cfg = self.failsafe_params()
-        if cfg.fence.enabled:
-            return 0
+        fence_quiet_s = math.inf
+        if self.geofence.active(cfg.fence):
+            # the fence is checked at the stack's rate, not every tick: fold up to its next check
+            fence_quiet_s = self.geofence.quiet_until_s(st, cfg.fence, limit * self.tick_s)
         if self.kind == "quad":
             if self.landed or self.ground_contact_s != 0.0:
                 return 0
@@ -404,6 +428,8 @@ class Autopilot:
         n = 0
         for i in range(1, limit + 1):
             t = (self.tick_index + i) * self.tick_s  # as t_s reads at that tick
+            if t + 1e-9 >= fence_quiet_s:
+                break
             if self.target is not None and self.guided.target_expiry(t, cfg) is not None:
                 break
             if self.failsafes.gcs_lost(t, cfg) != self.gcs_failsafe_active:

@@ -1,4 +1,4 @@
-"""Failsafes: the lost setpoint stream, the lost ground station (GCS heartbeats), the geofence.
+"""Failsafes: the lost setpoint stream, the lost ground station (GCS heartbeats), the geofence (fence.py).
 
 :meth:`Failsafes.check` runs every armed tick; what a failsafe does is the flavour's
 :class:`~sim.autopilot.flavour.FailsafeAction`, carried out by ``ModeRules.failsafe_to``. The parameters
@@ -7,7 +7,6 @@ it reads are derived once per parameter change (``Autopilot.failsafe_params``).
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -31,7 +30,6 @@ class Failsafes:
         """The failsafe checks of an armed tick: the guided target's timeouts, the GCS heartbeats, the fence."""
         ap = self.autopilot
         t = ap.t_s
-        fl = ap.flavour
         cfg = ap.failsafe_params()
         if ap.mode.behaviour is Behaviour.GUIDED and ap.target is not None:
             expiry = ap.guided.target_expiry(t, cfg)
@@ -55,22 +53,8 @@ class Failsafes:
             if ap.failsafe == "GCS Failsafe":
                 ap.failsafe = None
             ap.say("GCS Failsafe Cleared")
-        fence = cfg.fence
-        if fence.enabled and not (ap.kind == "quad" and ap.landed):
-            outside = self.outside_fence(st.pos_ned_m)
-            if outside and not ap.fence_breached:
-                ap.fence_breached = True
-                what = "radius" if math.hypot(*st.pos_ned_m[:2]) > fence.radius_m > 0 else "altitude"
-                text = fl.text_fence_breached(what)
-                if fence.action in (FailsafeAction.NONE, FailsafeAction.WARN):
-                    ap.say(text, mav.MAV_SEVERITY_CRITICAL)
-                else:
-                    ap.mode_rules.failsafe_to(fence.action, text)
-            elif not outside and ap.fence_breached:
-                ap.fence_breached = False
-                if ap.failsafe is not None and "ence" in ap.failsafe:
-                    ap.failsafe = None
-                ap.say(fl.text_fence_cleared)
+        if ap.geofence.active(cfg.fence):
+            ap.geofence.check(st, cfg.fence)
 
     def gcs_lost(self, t: float, cfg: FailsafeParams) -> bool:
         """Whether the GCS failsafe's condition holds at ``t`` (its heartbeats older than the timeout)."""
@@ -90,11 +74,6 @@ class Failsafes:
             ap.gcs_last_s = ap.t_s
 
     def outside_fence(self, pos_ned_m: np.ndarray) -> bool:
-        """Whether ``pos_ned_m`` (m, home NED) is outside the enabled fence (False when it is off)."""
+        """Whether ``pos_ned_m`` (m, home NED) is outside an enforced fence (False when none is)."""
         ap = self.autopilot
-        fence = ap.failsafe_params().fence
-        if not fence.enabled:
-            return False
-        if fence.radius_m > 0 and math.hypot(float(pos_ned_m[0]), float(pos_ned_m[1])) > fence.radius_m:
-            return True
-        return fence.alt_max_m > 0 and -float(pos_ned_m[2]) > fence.alt_max_m
+        return bool(ap.geofence.breached_names(pos_ned_m, ap.failsafe_params().fence))

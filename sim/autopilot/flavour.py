@@ -44,6 +44,7 @@ class FailsafeAction(enum.Enum):
     HOLD = "hold"
     RTL = "rtl"
     LAND = "land"
+    TERMINATE = "terminate"  # flight termination: disarm where it is (ArduPilot Rover FENCE_ACTION 5, PX4 4)
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,12 +69,22 @@ class Outcome:
 
 @dataclass(frozen=True, slots=True)
 class FenceConfig:
-    """The geofence about home: a horizontal radius and a maximum altitude above home (0 = off)."""
+    """The geofence: a circle about home and a ceiling (0 = off), the uploaded items, the breach action.
+
+    ``enabled``: the parameter fence (radius about home, ceiling) is on; ``items``: uploaded fence items are
+    enforced when there are any (ArduPilot FENCE_ENABLE with FENCE_TYPE bit 2; PX4 whenever GF_ACTION is not
+    0). ``delay_s``: PX4 holds this long (COM_FAIL_ACT_T) before an RTL or LAND action; ``margin_m`` and
+    ``avoid``: ArduPilot's AC_Avoid stops velocity targets ``margin_m`` inside (AVOID_ENABLE bit 0).
+    """
 
     enabled: bool
     radius_m: float
     alt_max_m: float
     action: FailsafeAction
+    items: bool = False
+    delay_s: float = 0.0
+    margin_m: float = 0.0
+    avoid: bool = False
 
 
 class Flavour:
@@ -118,6 +129,35 @@ class Flavour:
     #: AUTOPILOT_VERSION: the release emulated, and the uid bit that tells the flavours apart
     firmware_version: tuple[int, int, int] = (0, 0, 0)
     uid_flavour_bit: int = 0
+    #: the geofence: how often it is checked (ArduCopter 25 Hz, Rover 10 Hz, PX4 5 Hz), whether FENCE_STATUS
+    #: and the SYS_STATUS geofence bit exist (ArduPilot), the mode change's words (ArduPilot "Manual recovery
+    #: started"), the distance beyond which ArduPilot lands / holds instead of its action
+    fence_check_period_s: float = 0.01
+    reports_fence_status: bool = False
+    fence_recovery_text: str = ""
+    fence_give_up_m: float = math.inf
+    #: fence items must contain home, else the stack drops them (PX4, with its words)
+    fence_needs_home_inside: bool = False
+    #: the mission protocol: which request asks for an item (ArduPilot MISSION_REQUEST, PX4 _INT), the
+    #: result for an upload while another peer's runs, the frame an item is read back in ("zero": ArduPilot's
+    #: 0, "int": PX4's _INT variant of the uploaded one), whether seq 0 reads back ``current`` 1 (PX4)
+    mission_request_id: int = mav.MAVLINK_MSG_ID_MISSION_REQUEST_INT
+    mission_busy_result: int = mav.MAV_MISSION_ERROR
+    mission_frame_back: str = "int"
+    mission_current_first: bool = False
+    #: ArduPilot answers an out-of-order item with INVALID_SEQUENCE (and goes on) and says why an upload
+    #: failed ("Only 64 items are supported", "Non-positive circle radius"); PX4 ignores / only ACKs
+    mission_says_errors: bool = False
+    #: PX4 clears every type on MISSION_CLEAR_ALL of MAV_MISSION_TYPE_ALL; ArduPilot refuses it
+    mission_clears_all_types: bool = False
+    #: PX4: MAV_CMD_INJECT_FAILURE (with SYS_FAILURE_EN); ArduPilot: UNSUPPORTED
+    failure_injection: bool = False
+    #: PX4: a REAL32 PARAM_SET of an INT32 parameter is refused without an answer ("param types mismatch")
+    strict_param_types: bool = False
+    #: PX4: STATUSTEXT goes only to links that sent a GCS heartbeat within this (s); inf: to every link
+    statustext_gcs_window_s: float = math.inf
+    #: PX4 splits a text over 50 characters into chunks (``id``, ``chunk_seq``); ArduPilot truncates it
+    statustext_chunks: bool = False
     #: the stack's words: the estimator not ready (pre-arm), armed, a refused disarm in the air, landed,
     #: back inside the fence
     text_ekf_not_ready: str = ""
@@ -191,6 +231,24 @@ class Flavour:
         """Takeoff altitude above home when NAV_TAKEOFF gives none."""
         raise NotImplementedError
 
+    def gps(self, params: ParamTable) -> tuple[bool, int, float]:
+        """The simulated GPS by the stack's SIM_* parameters: (a 3D fix, satellites, HDOP)."""
+        return True, 14, 0.7
+
+    def battery(
+        self, params: ParamTable, failed: bool, cells: int
+    ) -> tuple[float | None, int | None, str | None]:
+        """The battery as the stack's knobs make it.
+
+        (The reported V, or None for the model's; the remaining %, or None; the pre-arm failure it causes, or
+        None.)
+        """
+        return None, None, None
+
+    def text_gps_prearm(self) -> str:
+        """The pre-arm failure without a GPS fix."""
+        return "GPS: no 3D fix"
+
     def land_speed_mps(self, params: ParamTable, alt_m: float) -> float:
         """Descent speed while landing at ``alt_m`` above home."""
         raise NotImplementedError
@@ -220,8 +278,11 @@ class Flavour:
         """STATUSTEXT of an automatic disarm (after landing, or armed on the ground without taking off)."""
         raise NotImplementedError
 
-    def text_fence_breached(self, what: str) -> str:
-        """STATUSTEXT of a fence breach; ``what`` is ``"radius"`` or ``"altitude"``."""
+    def text_fence_breached(self, names: list[str]) -> list[tuple[int, str]]:
+        """The STATUSTEXTs (severity, text) of a new breach of the fences ``names``.
+
+        "Max Alt", "Circle", "Polygon": the ceiling, the circle about home, the uploaded items.
+        """
         raise NotImplementedError
 
     def speed_param(self) -> tuple[str, float]:

@@ -109,13 +109,26 @@ def addressed_to(sysid: int, target_system: int, target_component: int | None = 
 
 
 def statustexts(autopilot: Autopilot) -> list[mav.MAVLink_message]:
-    """STATUSTEXT messages the autopilot queued since the last call (the queue is emptied)."""
+    """STATUSTEXT messages the autopilot queued since the last call (the queue is emptied).
+
+    A text over 50 characters is cut there (ArduPilot), or sent in chunks of 50 sharing a nonzero ``id``
+    with ``chunk_seq`` 0, 1, ... (PX4; a last chunk of exactly 50 is followed by an empty one).
+    """
     if not autopilot.statustexts:
         return []  # (most ticks)
-    out = [
-        mav.MAVLink_statustext_message(sev, text.encode("ascii", "replace")[:50])
-        for sev, text in autopilot.statustexts
-    ]
+    out = []
+    chunks = autopilot.flavour.statustext_chunks
+    for sev, text in autopilot.statustexts:
+        raw = text.encode("ascii", "replace")
+        if not chunks or len(raw) <= 50:
+            out.append(mav.MAVLink_statustext_message(sev, raw[:50]))
+            continue
+        autopilot.statustext_id = autopilot.statustext_id % 65535 + 1
+        parts = [raw[i : i + 50] for i in range(0, len(raw), 50)]
+        if len(parts[-1]) == 50:
+            parts.append(b"")
+        for seq, part in enumerate(parts):
+            out.append(mav.MAVLink_statustext_message(sev, part, autopilot.statustext_id, seq))
     autopilot.statustexts.clear()
     return out
 

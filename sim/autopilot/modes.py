@@ -55,6 +55,7 @@ class ModeRules:
             )
         self.enter(spec)
         ap.failsafe = None  # the operator took over
+        ap.geofence.pending = None  # (PX4: a mode change during a failsafe's hold is a takeover)
         return Outcome(mav.MAV_RESULT_ACCEPTED)
 
     def enter(self, spec: ModeSpec) -> None:
@@ -86,6 +87,18 @@ class ModeRules:
         if action is FailsafeAction.WARN:
             ap.say(why, mav.MAV_SEVERITY_CRITICAL)
             return
+        if action is FailsafeAction.TERMINATE:
+            ap.say(f"{why}: flight termination", mav.MAV_SEVERITY_CRITICAL)
+            ap.arming.disarm_now("Flight termination")
+            return
+        spec = self.failsafe_mode(action)
+        ap.say(f"{why}: switching to {spec.name}", mav.MAV_SEVERITY_CRITICAL)
+        if spec is not ap.mode:
+            self.enter(spec)
+
+    def failsafe_mode(self, action: FailsafeAction) -> ModeSpec:
+        """The mode that carries out a HOLD, RTL or LAND action (a rover holds instead of landing)."""
+        ap = self.autopilot
         behaviour = {
             FailsafeAction.HOLD: Behaviour.HOLD,
             FailsafeAction.RTL: Behaviour.RTL,
@@ -94,9 +107,16 @@ class ModeRules:
         if ap.kind == "rover" and behaviour is Behaviour.LAND:
             behaviour = Behaviour.HOLD
         if behaviour is Behaviour.HOLD:
-            spec = ap.flavour.failsafe_hold_mode()
-        else:
-            spec = ap.flavour.mode_for_behaviour(behaviour)
-        ap.say(f"{why}: switching to {spec.name}", mav.MAV_SEVERITY_CRITICAL)
+            return ap.flavour.failsafe_hold_mode()
+        return ap.flavour.mode_for_behaviour(behaviour)
+
+    def failsafe_enter(self, action: FailsafeAction, why: str) -> None:
+        """Carry out a failsafe's HOLD / RTL / LAND / TERMINATE in silence (the caller said the stack's words)."""
+        ap = self.autopilot
+        ap.failsafe = why
+        if action is FailsafeAction.TERMINATE:
+            ap.arming.disarm_now("Flight termination")
+            return
+        spec = self.failsafe_mode(action)
         if spec is not ap.mode:
             self.enter(spec)

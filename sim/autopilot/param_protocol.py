@@ -2,7 +2,8 @@
 
 The values live in the autopilot's :class:`~sim.autopilot.params.ParamTable`; this room encodes them as the
 stack does (INT32 parameters bytewise on PX4, as a C cast of the value on ArduPilot:
-``Flavour.int_params_bytewise``) and decodes PARAM_SET the same way. A PARAM_SET's echo goes to every link.
+``Flavour.int_params_bytewise``) and decodes PARAM_SET the same way; PX4 ignores a PARAM_SET whose type is not the parameter's ("param types
+mismatch": an INT32 parameter set as REAL32 gets no answer). A PARAM_SET's echo goes to every link.
 """
 
 from __future__ import annotations
@@ -68,6 +69,10 @@ class ParamProtocol:
             return [Reply(m, to_all=True) for m in statustexts(self.autopilot)]
         value = float(msg.param_value)
         spec = self.autopilot.params.spec(name)
+        if self.autopilot.flavour.strict_param_types and spec.is_int != (
+            msg.param_type != mav.MAV_PARAM_TYPE_REAL32
+        ):
+            return []  # PX4 mavlink_parameters.cpp: "param types mismatch", and no PARAM_VALUE
         bytewise = self.autopilot.flavour.int_params_bytewise
         if spec.is_int and bytewise and msg.param_type == mav.MAV_PARAM_TYPE_INT32:
             value = float(struct.unpack("<i", struct.pack("<f", msg.param_value))[0])

@@ -6,7 +6,7 @@ its handlers:
 - ``commands.py``: COMMAND_LONG / COMMAND_INT, a table from command id to handler;
 - ``lockstep.py``: the lockstep advance and reset decoded into directives for the I/O layer;
 - ``param_protocol.py``: PARAM_REQUEST_LIST / _READ / PARAM_SET;
-- ``missions.py``: mission, fence and rally items (always empty) and the FTP refusal;
+- ``missions.py``: fence items kept (missions and rally points always empty) and the FTP refusal;
 - ``setpoints.py``: SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT;
 - ``streams.py``: the per-link stream schedule and the requests that change it;
 - ``telemetry.py``: a builder per message, from the autopilot's state;
@@ -55,7 +55,7 @@ class VehicleProtocol:
         self.telemetry = Telemetry(autopilot, origin, instance=instance)
         self.commands = Commands(autopilot, origin, self.telemetry, self.counters, lockstep=lockstep)
         params = ParamProtocol(autopilot)
-        missions = Missions(autopilot)
+        missions = Missions(autopilot, origin)
         setpoints = Setpoints(autopilot, origin, self.counters)
         stream_requests = StreamRequests(autopilot)
         self.handlers: dict[MsgId, MessageHandler] = {
@@ -72,6 +72,10 @@ class VehicleProtocol:
             mav.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: missions.request_list,
             mav.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: missions.clear_all,
             mav.MAVLINK_MSG_ID_MISSION_COUNT: missions.count,
+            mav.MAVLINK_MSG_ID_MISSION_ITEM_INT: missions.item,
+            mav.MAVLINK_MSG_ID_MISSION_ITEM: missions.item,
+            mav.MAVLINK_MSG_ID_MISSION_REQUEST_INT: missions.request_item,
+            mav.MAVLINK_MSG_ID_MISSION_REQUEST: missions.request_item,
             mav.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: missions.file_transfer,
             mav.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: stream_requests.request_data_stream,
         }
@@ -124,10 +128,18 @@ class VehicleProtocol:
         return statustexts(self.autopilot)
 
     def announcements(self) -> list[mav.MAVLink_message]:
-        """Messages every link gets once, on events: HOME_POSITION and GPS_GLOBAL_ORIGIN when they are set."""
+        """Messages every link gets once, on events.
+
+        HOME_POSITION and GPS_GLOBAL_ORIGIN when they are set, FENCE_STATUS at a new breach (ArduPilot).
+        """
+        out = []
         if self.autopilot.became_ready():
-            return [self.telemetry.home_position(), self.telemetry.gps_global_origin()]
-        return []
+            out = [self.telemetry.home_position(), self.telemetry.gps_global_origin()]
+        announce = self.autopilot.announce
+        if announce:
+            out.extend(m for m in map(self.telemetry.build, announce) if m is not None)
+            announce.clear()
+        return out
 
     def due_telemetry(self) -> list[mav.MAVLink_message]:
         """Stream messages due at the current sim time on the default schedule, then queued STATUSTEXTs."""

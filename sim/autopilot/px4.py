@@ -63,9 +63,20 @@ _COMMON = (
     ParamSpec("GF_MAX_VER_DIST", 0.0, False, 0, 10000, doc="max altitude above home, m (0 off)"),
     ParamSpec("COM_DISARM_PRFLT", 10.0, False, -1, 20, doc="auto-disarm if not taking off, s (<=0 off)"),
     ParamSpec("COM_DISARM_LAND", 2.0, False, -1, 20, doc="auto-disarm after landing, s (<0 off)"),
+    ParamSpec("COM_FAIL_ACT_T", 5.0, False, 0, 25, doc="hold this long before a return / land failsafe, s"),
+    ParamSpec("NAV_RCL_ACT", 2, True, 0, 6, doc="RC loss action (no RC here: never triggers)"),
+    ParamSpec("NAV_DLL_ACT", 0, True, 0, 6, doc="data link loss action: 0 off (not simulated)"),
+    ParamSpec("COM_LOW_BAT_ACT", 0, True, 0, 3, doc="low battery action: 0 warn, 2 land, 3 return then land"),
+    ParamSpec("BAT1_V_EMPTY", 3.6, False, 2.5, 4.5, doc="empty cell voltage, V"),
+    ParamSpec("BAT_LOW_THR", 0.15, False, 0.12, 0.5, doc="low battery threshold, fraction"),
+    ParamSpec("EKF2_REQ_NSATS", 6, True, 4, 12, doc="satellites the estimator needs"),
+    ParamSpec("SYS_FAILURE_EN", 1, True, 0, 1, doc="failure injection (MAV_CMD_INJECT_FAILURE) allowed"),
+    ParamSpec("SIM_GPS_USED", 14, True, 0, 50, doc="satellites the simulated GPS uses (< 4: no fix)"),
+    ParamSpec("SIM_GPS_HDOP", 0.7, False, 0.1, 100, doc="perimeter-sim: the simulated GPS's HDOP"),
 )
 MC_PARAMS = (
     *_COMMON,
+    ParamSpec("BAT1_N_CELLS", 4, True, 1, 16, doc="cells of the battery"),
     ParamSpec("MPC_XY_VEL_MAX", 12.0, False, 0.1, 20, "max_speed_xy_mps", 1.0, "horizontal speed, m/s"),
     ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, False, 0.5, 8, "max_speed_up_mps", 1.0, "climb speed, m/s"),
     ParamSpec("MPC_Z_VEL_MAX_DN", 1.5, False, 0.5, 4, "max_speed_down_mps", 1.0, "descent speed, m/s"),
@@ -80,6 +91,7 @@ MC_PARAMS = (
 )
 ROVER_PARAMS = (
     *_COMMON,
+    ParamSpec("BAT1_N_CELLS", 3, True, 1, 16, doc="cells of the battery"),
     ParamSpec("RO_SPEED_LIM", 2.0, False, 0.01, 100, "max_speed_mps", 1.0, "speed limit, m/s"),
     ParamSpec("RO_ACCEL_LIM", 1.0, False, 0.01, 100, "max_accel_mps2", 1.0, "acceleration limit, m/s/s"),
     ParamSpec(
@@ -117,7 +129,15 @@ class PX4Flavour(Flavour):
     text_armed = "Armed by external command"
     text_disarm_in_air = "Disarming denied: not landed"
     text_landed = "Landing detected"
-    text_fence_cleared = "Geofence: back inside"
+    text_fence_cleared = ""  # (PX4 says nothing when the vehicle is back inside)
+    fence_check_period_s = 0.2  # navigator's geofence check, every 200 ms
+    fence_needs_home_inside = True
+    mission_current_first = True
+    mission_clears_all_types = True
+    strict_param_types = True
+    failure_injection = True
+    statustext_gcs_window_s = 2.5  # only to links that sent a GCS heartbeat lately (mavlink_receiver.cpp)
+    statustext_chunks = True
 
     def _modes(self) -> list[ModeSpec]:
         if self.kind == "rover":
@@ -154,11 +174,21 @@ class PX4Flavour(Flavour):
         return params.get("COM_OF_LOSS_T"), _action(int(params.get("COM_OBL_RC_ACT")))
 
     def fence(self, params: ParamTable) -> FenceConfig:
-        """GF_MAX_HOR_DIST / GF_MAX_VER_DIST / GF_ACTION."""
+        """GF_MAX_HOR_DIST / GF_MAX_VER_DIST / GF_ACTION, COM_FAIL_ACT_T.
+
+        GF_ACTION 0 none, 1 warn, 2 hold, 3 return, 4 terminate, 5 land; uploaded items are enforced whenever
+        it is not 0.
+        """
         code = int(params.get("GF_ACTION"))
-        action = {0: FailsafeAction.NONE, 1: FailsafeAction.WARN}.get(code, _action(code))
-        if code == 5:
-            action = FailsafeAction.LAND
+        action = {
+            0: FailsafeAction.NONE,
+            1: FailsafeAction.WARN,
+            3: FailsafeAction.RTL,
+            4: FailsafeAction.TERMINATE,
+            5: FailsafeAction.LAND,
+        }.get(code, FailsafeAction.HOLD)
+        if self.kind == "rover" and action is FailsafeAction.LAND:
+            action = FailsafeAction.HOLD
         hor = params.get("GF_MAX_HOR_DIST")
         ver = params.get("GF_MAX_VER_DIST") if self.kind == "quad" else 0.0
         return FenceConfig(
@@ -166,7 +196,28 @@ class PX4Flavour(Flavour):
             radius_m=hor,
             alt_max_m=ver,
             action=action,
+            items=action is not FailsafeAction.NONE,
+            delay_s=params.get("COM_FAIL_ACT_T"),
         )
+
+    def gps(self, params: ParamTable) -> tuple[bool, int, float]:
+        """SIM_GPS_USED satellites (fewer than 4: no fix, as SIH's SensorGpsSim), SIM_GPS_HDOP."""
+        sats = int(params.get("SIM_GPS_USED"))
+        if sats < 4:
+            return False, sats, 100.0
+        return True, sats, params.get("SIM_GPS_HDOP")
+
+    def battery(
+        self, params: ParamTable, failed: bool, cells: int
+    ) -> tuple[float | None, int | None, str | None]:
+        """MAV_CMD_INJECT_FAILURE of the battery (as SIH's BatterySimulator): 3.6 V a cell, 0 %."""
+        if failed:
+            return 3.6 * cells, 0, "low battery"
+        return None, None, None
+
+    def text_gps_prearm(self) -> str:
+        """PX4's words without a fix."""
+        return "GPS fix too low"
 
     def takeoff_alt_default_m(self, params: ParamTable) -> float:
         """MIS_TAKEOFF_ALT."""
@@ -204,9 +255,14 @@ class PX4Flavour(Flavour):
         """PX4 style."""
         return "Disarmed by landing" if after_landing else "Disarmed by auto preflight disarming"
 
-    def text_fence_breached(self, what: str) -> str:
-        """PX4 style."""
-        return f"Geofence violation ({what})"
+    def text_fence_breached(self, names: list[str]) -> list[tuple[int, str]]:
+        """CRITICAL, one per fence (HealthAndArmingChecks/checks/geofenceCheck.cpp; these end without a tab)."""
+        words = {
+            "Polygon": "Geofence: approaching or outside geofence",
+            "Circle": "Geofence: exceeding maximum distance to Home",
+            "Max Alt": "Geofence: exceeding maximum altitude above Home",
+        }
+        return [(mav.MAV_SEVERITY_CRITICAL, words[n]) for n in names]
 
     def speed_param(self) -> tuple[str, float]:
         """MPC_XY_VEL_MAX on a multicopter, RO_SPEED_LIM on a rover (m/s)."""

@@ -43,6 +43,8 @@ OPTIONAL_MSGS: tuple[MsgId, ...] = (
     mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
     mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
     mav.MAVLINK_MSG_ID_SYSTEM_TIME,
+    mav.MAVLINK_MSG_ID_FENCE_STATUS,  # (ArduPilot only: PX4 has no such message and sends nothing)
+    mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS,  # (PX4 only)
 )
 #: ArduPilot REQUEST_DATA_STREAM groups.
 DATA_STREAM_GROUPS: Mapping[int, tuple[MsgId, ...]] = MappingProxyType(
@@ -52,6 +54,7 @@ DATA_STREAM_GROUPS: Mapping[int, tuple[MsgId, ...]] = MappingProxyType(
             mav.MAVLINK_MSG_ID_GPS_RAW_INT,
             mav.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
             mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+            mav.MAVLINK_MSG_ID_FENCE_STATUS,
         ),
         mav.MAV_DATA_STREAM_POSITION: (
             mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,

@@ -101,6 +101,8 @@ class Telemetry:
             mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
             mav.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
             mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status_report,
+            mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
+            mav.MAVLINK_MSG_ID_FENCE_STATUS: self.fence_status,
         }
 
     def heartbeat(self) -> mav.MAVLink_message:
@@ -116,21 +118,26 @@ class Telemetry:
         )
 
     def sys_status(self) -> mav.MAVLink_message:
-        """SYS_STATUS with sensor bits (geofence present; enabled when on; healthy unless breached).
+        """SYS_STATUS with sensor bits and the battery.
 
+        The geofence bit is ArduPilot's only (PX4 has none): present, enabled when a fence is enforced,
+        healthy unless breached. GPS, AHRS, xy position and the pre-arm check are unhealthy until the
+        estimator is ready or without a GPS fix; the pre-arm check also when a pre-arm check fails.
         errors_comm counts dropped input datagrams/frames, errors_count1 the badly signed ones.
         """
         ap = self.autopilot
-        present = _SENSORS | mav.MAV_SYS_STATUS_GEOFENCE
-        enabled = _SENSORS
-        health = _SENSORS | mav.MAV_SYS_STATUS_GEOFENCE
-        if ap.flavour.fence(ap.params).enabled:
-            enabled |= mav.MAV_SYS_STATUS_GEOFENCE
-        if ap.fence_breached:
-            health &= ~mav.MAV_SYS_STATUS_GEOFENCE
-        if not ap.ready:
+        present = enabled = health = _SENSORS
+        if ap.flavour.reports_fence_status:
+            present |= mav.MAV_SYS_STATUS_GEOFENCE
+            health |= mav.MAV_SYS_STATUS_GEOFENCE
+            cfg = ap.failsafe_params().fence
+            if ap.geofence.active(cfg) or cfg.items:
+                enabled |= mav.MAV_SYS_STATUS_GEOFENCE
+            if ap.fence_breached:
+                health &= ~mav.MAV_SYS_STATUS_GEOFENCE
+        if not ap.ready or not ap.gps_fix():
             health &= ~(_NEEDS_EKF | mav.MAV_SYS_STATUS_PREARM_CHECK)
-        elif not ap.mode.can_arm and not ap.armed:
+        elif not ap.armed and (not ap.mode.can_arm or ap.prearm_reason() is not None):
             health &= ~mav.MAV_SYS_STATUS_PREARM_CHECK
         volts, amps, remaining = self._battery()
         return mav.MAVLink_sys_status_message(
@@ -150,17 +157,22 @@ class Telemetry:
         )
 
     def _battery(self) -> tuple[float, float, int]:
+        """(V, A, %): the model's battery; the flavour's knobs (``Autopilot.battery_override``) on top."""
         st = self._st()
-        volts = float(st.extra.get("battery_v", 16.2 if self.autopilot.kind == "quad" else 12.4))
-        amps = float(
-            st.extra.get("battery_a", (18.0 if self.autopilot.kind == "quad" else 3.0) if st.armed else 0.5)
-        )
-        cells = 4 if self.autopilot.kind == "quad" else 3
+        ap = self.autopilot
+        volts = float(st.extra.get("battery_v", 16.2 if ap.kind == "quad" else 12.4))
+        amps = float(st.extra.get("battery_a", (18.0 if ap.kind == "quad" else 3.0) if st.armed else 0.5))
+        cells = 4 if ap.kind == "quad" else 3
         per_cell = volts / cells  # LiPo: 4.2 V full, 3.5 V empty under load (linear estimate)
         remaining = int(
             st.extra.get("battery_remaining_pct", min(100.0, max(0.0, (per_cell - 3.5) / 0.7 * 100)))
         )
-        return volts, amps, remaining
+        v_override, pct_override = ap.battery_override(cells)
+        return (
+            (volts if v_override is None else v_override),
+            amps,
+            (remaining if pct_override is None else pct_override),
+        )
 
     def extended_sys_state(self) -> mav.MAVLink_message:
         """EXTENDED_SYS_STATE with the landed state."""
@@ -231,18 +243,22 @@ class Telemetry:
         v = st.vel_ned_mps
         gs = math.hypot(v[0], v[1])
         cog = round(math.degrees(math.atan2(v[1], v[0])) % 360.0 * 100) % 36000 if gs > 0.2 else 0
-        fix = mav.GPS_FIX_TYPE_3D_FIX if self.autopilot.ready else mav.GPS_FIX_TYPE_NO_FIX
+        ap = self.autopilot
+        sats, hdop = ap.gps_quality()
+        fix = mav.GPS_FIX_TYPE_3D_FIX if ap.ready and ap.gps_fix() else mav.GPS_FIX_TYPE_NO_FIX
+        if not ap.gps_fix():
+            hdop = 100.0
         return mav.MAVLink_gps_raw_int_message(
             self._time_usec(),
             fix,
             round(lat * 1e7),
             round(lon * 1e7),
             round(alt * 1000),
-            70,
-            110,
+            min(round(hdop * 100), 65534),
+            min(round(hdop * 157), 65534),  # VDOP: as 110 is to 70
             round(gs * 100),
             cog,
-            14,
+            sats,
             round(alt * 1000),
             300,
             500,
@@ -378,20 +394,47 @@ class Telemetry:
         """EKF_STATUS_REPORT (ArduPilot only): attitude only until the estimator is ready, then everything."""
         if not self.autopilot.flavour.reports_ekf_status:
             return None
-        flags = mav.EKF_ATTITUDE
-        if self.autopilot.ready:
+        return mav.MAVLink_ekf_status_report_message(self._ekf_flags(), 0.02, 0.02, 0.02, 0.01, 0.0, 0.0)
+
+    def _ekf_flags(self) -> int:
+        """The estimator's flags (EKF_STATUS_REPORT, ESTIMATOR_STATUS).
+
+        Attitude only (constant-position mode) until the estimator is ready; without GPS no horizontal
+        position (ArduPilot's 0x27 with SIM_GPS1_ENABLE 0); else everything.
+        """
+        flags: int = mav.EKF_ATTITUDE
+        if not self.autopilot.ready:
+            return int(flags | mav.EKF_CONST_POS_MODE)
+        flags |= mav.EKF_VELOCITY_HORIZ | mav.EKF_VELOCITY_VERT | mav.EKF_POS_VERT_ABS
+        if self.autopilot.gps_fix():
             flags |= (
-                mav.EKF_VELOCITY_HORIZ
-                | mav.EKF_VELOCITY_VERT
-                | mav.EKF_POS_HORIZ_REL
+                mav.EKF_POS_HORIZ_REL
                 | mav.EKF_POS_HORIZ_ABS
-                | mav.EKF_POS_VERT_ABS
                 | mav.EKF_PRED_POS_HORIZ_REL
                 | mav.EKF_PRED_POS_HORIZ_ABS
             )
-        else:
-            flags |= mav.EKF_CONST_POS_MODE
-        return mav.MAVLink_ekf_status_report_message(flags, 0.02, 0.02, 0.02, 0.01, 0.0, 0.0)
+        return flags
+
+    def estimator_status(self) -> mav.MAVLink_message | None:
+        """ESTIMATOR_STATUS (PX4 only; ArduPilot has EKF_STATUS_REPORT): the same flags, and the accuracy."""
+        if self.autopilot.flavour.reports_ekf_status:
+            return None
+        ekf = self._ekf_flags()
+        return mav.MAVLink_estimator_status_message(
+            self._time_usec(), ekf, 0.1, 0.1, 0.1, 0.1, 0.0, 0.0, 0.3, 0.5
+        )
+
+    def fence_status(self) -> mav.MAVLink_message | None:
+        """FENCE_STATUS (ArduPilot only, while a fence is enforced): breached, how often, what, the mitigation."""
+        ap = self.autopilot
+        cfg = ap.failsafe_params().fence
+        if not ap.flavour.reports_fence_status or not ap.geofence.active(cfg):
+            return None
+        g = ap.geofence
+        mitigation = mav.FENCE_MITIGATE_VEL_LIMIT if g.mitigating else mav.FENCE_MITIGATE_NONE
+        return mav.MAVLink_fence_status_message(
+            int(ap.fence_breached), min(g.breach_count, 65535), g.breach_type, g.breach_time_ms, mitigation
+        )
 
     def system_time(self) -> mav.MAVLink_message:
         """SYSTEM_TIME (unix time 0: the sim has no wall clock; boot time from sim time)."""

@@ -54,7 +54,7 @@ def ardupilot(start_sim, lockstep_link):
 @pytest.fixture
 def px4(start_sim, lockstep_link):
     sp = start_sim("--lockstep", "--autopilot", "px4")
-    return lockstep_link(sp.port)
+    return lockstep_link(sp.port, gcs_heartbeat=True)  # PX4 says its STATUSTEXTs to ground stations only
 
 
 def test_heartbeat_params_mission_timesync_version(ardupilot):
@@ -233,25 +233,45 @@ def test_ardupilot_setpoint_frames_and_guided_timeout(ardupilot):
     assert not last(msgs, "HEARTBEAT").base_mode & 128
 
 
-def test_ardupilot_fence_breach_lands(start_sim, lockstep_link):
-    sp = start_sim(
-        "--lockstep", "--param", "FENCE_ENABLE=1", "--param", "FENCE_RADIUS=30", "--param", "FENCE_ACTION=2"
-    )
+def _fenced_copter(start_sim, lockstep_link, *params: str):
+    args = ["--param", "FENCE_ENABLE=1", "--param", "FENCE_RADIUS=30", "--param", "FENCE_ACTION=2"]
+    sp = start_sim("--lockstep", *args, *(a for p in params for a in ("--param", p)))
     link = lockstep_link(sp.port)
     msgs = ap_takeoff(link, 4.0)
     assert last(msgs, "SYS_STATUS").onboard_control_sensors_enabled & mav.MAV_SYS_STATUS_GEOFENCE
+    link.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_FENCE_STATUS, 200_000)
     # a destination outside the fence is refused by GUIDED; fly by velocity instead
     link.send(target_local(50, 0, -4))
     msgs = link.advance(2.0)
     assert abs(last(msgs, "LOCAL_POSITION_NED").x) < 0.2
+    return link
+
+
+def test_ardupilot_fence_breach_lands(start_sim, lockstep_link):
+    link = _fenced_copter(start_sim, lockstep_link, "AVOID_ENABLE=0")  # (no avoidance: it breaches)
     for _ in range(20):
         link.send(target_local(0, 0, 0, mask=VEL_ONLY, vel=(5.0, 0.0, 0.0)))
         msgs = link.advance(0.5)
-        if any("Fence" in t for t in texts(msgs)):
+        if any("ence" in t for t in texts(msgs)):
             break
-    assert any("Fence breached" in t for t in texts(msgs))
+    assert "Circle fence breached" in texts(msgs)  # ArduCopter's words (AC_Fence print_fence_message)
+    fs = last(msgs, "FENCE_STATUS")
+    assert fs.breach_status == 1 and fs.breach_type == mav.FENCE_BREACH_BOUNDARY and fs.breach_count == 1
+    assert not last(msgs, "SYS_STATUS").onboard_control_sensors_health & mav.MAV_SYS_STATUS_GEOFENCE
     msgs = link.advance(1.0)
     assert last(msgs, "HEARTBEAT").custom_mode == AP_LAND
+
+
+def test_ardupilot_avoidance_stops_a_velocity_push_at_the_margin(start_sim, lockstep_link):
+    link = _fenced_copter(start_sim, lockstep_link)  # AVOID_ENABLE 3, FENCE_MARGIN 2: as ArduCopter
+    for _ in range(40):
+        link.send(target_local(0, 0, 0, mask=VEL_ONLY, vel=(3.0, 0.0, 0.0)))
+        msgs = link.advance(0.5)
+    x = last(msgs, "LOCAL_POSITION_NED").x
+    assert 27.5 < x < 28.5, x  # stopped FENCE_MARGIN inside the 30 m circle (SITL: 43.0-43.2 of 45)
+    fs = last(msgs, "FENCE_STATUS")
+    assert fs.breach_status == 0 and fs.breach_mitigation == mav.FENCE_MITIGATE_VEL_LIMIT
+    assert not any("breached" in t for t in texts(msgs))
 
 
 def test_two_homes_report_consistent_global_positions(start_sim, lockstep_link):
