@@ -277,6 +277,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             extra_sim_args=(f"--wind={args.wind}",) if args.wind else (),
             tlog=args.tlog,
             gcs=args.gcs,
+            on_abort=args.on_abort,
         ),
     )
     if args.rrd:
@@ -319,6 +320,7 @@ def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
             warn=_warn(args),
             tlog=args.tlog,
             gcs=args.gcs,
+            on_abort=args.on_abort,
         ),
     )
     if args.rrd:
@@ -368,11 +370,69 @@ def _cmd_play(args: argparse.Namespace) -> int:
             warn=_warn(args),
             tlog=args.tlog,
             gcs=args.gcs,
+            preflight=not args.skip_preflight,
+            on_abort=args.on_abort,
         ),
     )
     if args.rrd:
         print(f"recording written to {args.rrd}")
     return _finish(args, result)
+
+
+def _cmd_preflight(args: argparse.Namespace) -> int:
+    """``perimeter-mav preflight SCENARIO.toml --defender URL --intruder URL``: every check, nothing armed."""
+    from perimeter_mav.runner.demo import write_json
+    from perimeter_mav.runner.preflight import preflight_on_links
+    from perimeter_mav.team_scenario import load_team_scenario
+
+    ts = load_team_scenario(args.scenario)
+    urls = _player_urls(args, ts)
+    center = _parse_center(args.center, "preflight")
+    report = preflight_on_links(
+        ts, urls, center=center, lockstep=args.lockstep, signing_key=args.signing_key,
+        log=_log(args), warn=_warn(args),
+    )  # fmt: skip
+    for line in report.lines():
+        print(line)
+    if args.json:
+        doc = {"scenario": ts.name, "vehicles": urls, **report.to_json()}
+        try:
+            write_json(args.json, doc)
+        except OSError as exc:
+            raise CliError(
+                f"perimeter-mav preflight: --json {args.json}: cannot write ({exc.strerror or exc})"
+            ) from None
+        print(f"report written to {args.json}")
+    return 0 if report.ok else 1
+
+
+def _player_urls(args: argparse.Namespace, ts: object) -> dict[str, str]:
+    """Each player's URL: ``--defender`` / ``--intruder`` (the first of each role) and ``--vehicle NAME=URL``."""
+    from perimeter_mav.team_scenario import TeamScenario
+
+    assert isinstance(ts, TeamScenario)
+    urls: dict[str, str] = {}
+    if args.defender:
+        urls[ts.defenders[0].name] = args.defender
+    if args.intruder:
+        urls[ts.intruders[0].name] = args.intruder
+    names = [p.name for p in ts.players]
+    for item in args.vehicle:
+        name, sep, url = item.partition("=")
+        if not sep or not url or name not in names:
+            raise CliError(
+                f"perimeter-mav preflight: --vehicle {item!r}: want NAME=URL with NAME one of {', '.join(names)}"
+            )
+        urls[name] = url
+    missing = [n for n in names if n not in urls]
+    if missing:
+        raise CliError(
+            f"perimeter-mav preflight: no URL for {', '.join(missing)} (give --defender / --intruder URL, "
+            "or --vehicle NAME=URL for each player of a team scenario)"
+        )
+    for url in urls.values():
+        parse_endpoint(url)
+    return urls
 
 
 def _identify_vehicle(args: argparse.Namespace) -> tuple[str, bool, list[object], str]:
@@ -550,6 +610,43 @@ def _add_team_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
     team.set_defaults(func=_cmd_team)
 
 
+def _abort_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--on-abort",
+        choices=["hold", "land", "rtl"],
+        default="hold",
+        help="what Ctrl-C / SIGTERM does to every vehicle (default hold); a second Ctrl-C within 3 s lands all",
+    )
+
+
+def _add_preflight_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
+    pre = sub.add_parser(
+        "preflight",
+        help="check every vehicle against the game before a flight (GPS, EKF, battery, home, fence, failsafes)",
+        description="Connect to the vehicles of a scenario and check each against the game: GPS fix, satellites "
+        "and HDOP, the EKF's flags, the battery for the game's duration, home, the fence around the hemisphere, "
+        "the parameters the game will change, the failsafes, the autopilot's own pre-arm verdict. Nothing is "
+        "armed or changed. Exit 1 on a failed check (docs/flight-test.md).",
+        allow_abbrev=False,
+    )
+    pre.add_argument("scenario", metavar="SCENARIO.toml", help="the scenario (one-vs-one or team)")
+    pre.add_argument("--defender", metavar="URL", help="the (first) defender's vehicle")
+    pre.add_argument("--intruder", metavar="URL", help="the (first) intruder's vehicle")
+    pre.add_argument(
+        "--vehicle",
+        metavar="NAME=URL",
+        action="append",
+        default=[],
+        help="a team scenario's player's vehicle",
+    )
+    pre.add_argument("--center", metavar="LAT,LON,ALT_M", help="hemisphere centre (default: the scenario's)")
+    pre.add_argument("--json", metavar="PATH", help="write the report here")
+    pre.add_argument("--lockstep", action="store_true", help="perimeter-sim vehicles started with --lockstep")
+    pre.add_argument("--signing-key", metavar="KEY", help="MAVLink 2 signing key")
+    pre.add_argument("--quiet", action="store_true", help="only the checks")
+    pre.set_defaults(func=_cmd_preflight)
+
+
 def _link_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--tlog",
@@ -666,7 +763,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --sitl: the built source tree (or PMAV_ARDUPILOT_SITL / PMAV_PX4_SITL)",
     )
     demo.add_argument("--quiet", action="store_true", help="only the outcome")
+    _abort_flag(demo)
     demo.set_defaults(func=_cmd_demo)
+
+    _add_preflight_parser(sub)
 
     play = sub.add_parser(
         "play",
@@ -689,6 +789,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--signing-key", metavar="KEY", help="MAVLink 2 signing key (64 hex chars or passphrase)"
     )
     play.add_argument("--dry-run", action="store_true", help="print the plan; arm nothing")
+    play.add_argument(
+        "--skip-preflight",
+        action="store_true",
+        help="arm without the preflight (docs/flight-test.md); logged as a warning",
+    )
+    _abort_flag(play)
     play.add_argument("--quiet", action="store_true", help="only the outcome")
     play.set_defaults(func=_cmd_play)
 

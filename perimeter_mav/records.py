@@ -128,6 +128,10 @@ class LinkSummary:
     tx_messages: int = 0
     timesync_rtt_ms: float | None = None
     clock_rate: float | None = None
+    tx_bytes: int = 0  # every byte sent, the whole run
+    rx_bytes: int = 0  # every byte received, the whole run
+    tx_Bps: float | None = None  # bytes per second sent during the game (its wall time)
+    rx_Bps: float | None = None  # bytes per second received during the game
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,6 +174,8 @@ class GameResult:
     gcs: dict[str, Any] | None = None
     # a game replayed from a .tlog: where it came from and how it was read (perimeter_mav.replay)
     replay: dict[str, Any] | None = None
+    # the preflight before arming (perimeter_mav.runner.preflight): {"ok": ..., "checks": [...]}
+    preflight: dict[str, Any] | None = None
 
     @property
     def finished(self) -> bool:
@@ -219,6 +225,7 @@ class GameResult:
             "tlog",
             "gcs",
             "replay",
+            "preflight",
         ):
             v = getattr(self, key)
             if v is not None:
@@ -258,6 +265,7 @@ class GameResult:
             sim_args=data.get("sim_args"),
             tlog=data.get("tlog"),
             gcs=data.get("gcs"),
+            preflight=data.get("preflight"),
             replay=data.get("replay"),
         )
 

@@ -56,6 +56,7 @@ class Scenario:
     center: tuple[float, float, float] = (-35.363261, 149.165230, 584.0)  # lat deg, lon deg, alt m AMSL
     fence_radius_m: float | None = None  # default 4 R (+ 5 m)
     fence_altitude_m: float | None = None  # default R + 5 m
+    fence_action: Literal["land", "rtl", "hold"] = "land"  # what the autopilot's own fence does on a breach
     setpoint_frame: Literal["local", "global"] = "local"
     limit_speed: bool = True  # carrot mode: cap the vehicles' speed parameters at the players' speeds
     ready_timeout_s: float = 120.0  # how long to wait for the autopilots to be ready to arm
@@ -164,7 +165,12 @@ _LAYOUT: dict[str, dict[str, str]] = {
         "ready_timeout_s": "ready_timeout_s",
         "gcs_failsafe": "gcs_failsafe",
     },
-    "site": {"center": "center", "fence_radius_m": "fence_radius_m", "fence_altitude_m": "fence_altitude_m"},
+    "site": {
+        "center": "center",
+        "fence_radius_m": "fence_radius_m",
+        "fence_altitude_m": "fence_altitude_m",
+        "fence_action": "fence_action",
+    },
 }
 #: the tables of a team scenario (perimeter_mav.team_scenario); a one-vs-one file has none of them
 TEAM_TABLES = ("defenders", "intruders", "teams", "assignment")
@@ -176,6 +182,7 @@ _CHOICES = {
     "intruder_vehicle": ("rover", "quad"),
     "setpoint_frame": ("local", "global"),
     "gcs_failsafe": ("off", "land", "rtl"),
+    "fence_action": ("land", "rtl", "hold"),
 }
 
 

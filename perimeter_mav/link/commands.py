@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 from perimeter_mav.link.connection import VehicleConnection
@@ -103,7 +103,7 @@ class CommandLink(VehicleConnection):
             return got
         raise self.diagnose_silence(f"{name} after {retries + 1} attempts")
 
-    def set_param(self, name: str, value: float, *, timeout_s: float = 1.0, retries: int = 3) -> float:
+    def set_param(self, name: str, value: float, *, timeout_s: float = 0.5, retries: int = 8) -> float:
         """PARAM_SET of the parameter's own type and wait for the PARAM_VALUE echo; the value it kept.
 
         The type is the one the vehicle reported for it (read first if unknown): PX4 refuses a REAL32 set of
@@ -124,8 +124,8 @@ class CommandLink(VehicleConnection):
                 return got
         raise self.diagnose_silence(f"PARAM_SET {name} = {value}")
 
-    def get_param(self, name: str, *, timeout_s: float = 1.0, retries: int = 1) -> float:
-        """PARAM_REQUEST_READ by name."""
+    def get_param(self, name: str, *, timeout_s: float = 0.5, retries: int = 4) -> float:
+        """PARAM_REQUEST_READ by name (an unknown name gets no answer: CommandTimeoutError after the retries)."""
         sysid, compid = self.target
         for _ in range(retries + 1):
             self.params.pop(name, None)
@@ -134,6 +134,36 @@ class CommandLink(VehicleConnection):
             if got is not None:
                 return got
         raise CommandTimeoutError(f"{self.name}: no PARAM_VALUE for {name} (does this autopilot have it?)")
+
+    def get_params(
+        self, names: Sequence[str], *, round_s: float = 0.5, rounds: int = 10
+    ) -> dict[str, float | None]:
+        """Several parameters at once: every read sent, then those unanswered again, round after round.
+
+        A name still unanswered after ``rounds`` is None (this autopilot has no such parameter: none of the
+        stacks answers a read of an unknown name). On a lossy link each read has ``rounds`` chances, and a
+        missing parameter costs the rounds once, not per name.
+        """
+        sysid, compid = self.target
+        want = list(dict.fromkeys(names))
+        for name in want:
+            self.params.pop(name, None)
+        got: dict[str, float | None] = {}
+        for _ in range(rounds):
+            left = [n for n in want if n not in got]
+            if not left:
+                break
+            for name in left:
+                self.send(self.mav.param_request_read_encode(sysid, compid, name.encode(), -1))
+
+            def answered(left: list[str] = left) -> bool | None:
+                for n in left:
+                    if n in self.params:
+                        got[n] = self.params[n]
+                return True if all(n in got for n in left) else None
+
+            self._wait_answer(round_s, answered)
+        return {n: got.get(n) for n in want}
 
     def request_interval(self, message_id: int, rate_hz: float, *, required: bool = True) -> None:
         """SET_MESSAGE_INTERVAL for one message (``rate_hz <= 0`` stops it).

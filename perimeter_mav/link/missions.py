@@ -14,6 +14,9 @@ asking). The items read back are not what was uploaded field for field: ArduPilo
 ``current`` 0, PX4 the _INT frame and ``current`` 1 on seq 0; :meth:`MissionItem.same_as` compares what the
 vehicle keeps (the command, param1 as a float32, x, y). The answers arrive through the link's telemetry
 state (``mission_inbox``, filled by its MISSION_* handlers); nothing here reads a socket.
+
+:class:`MissionLink` (a room of the link, on :class:`~perimeter_mav.link.commands.CommandLink`) holds the
+three transactions as methods: ``download_mission``, ``upload_mission``, ``clear_mission``.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ Message = Any  # pymavlink's MAVLink_message: the library is untyped, so its fie
 FENCE = M.MAV_MISSION_TYPE_FENCE
 ANSWER_TIMEOUT_S = 1.5  # the spec's timeout for MISSION_COUNT / REQUEST_LIST / CLEAR_ALL
 ITEM_TIMEOUT_S = 0.5  # an item on a radio (the spec: 250 ms on a fast link)
-RETRIES = 5
+RETRIES = 8  # (the spec's 5 leaves 0.2 % of a message's exchanges lost on a link that loses 20 % each way)
 FINAL_LATER = (M.MAV_MISSION_INVALID_SEQUENCE,)  # error ACKs after which ArduPilot goes on asking
 
 
@@ -149,61 +152,60 @@ def _item_answer(seq: int) -> Callable[[Message], bool]:
     return lambda m: bool(m._type == "MISSION_ITEM_INT" and m.seq == seq)
 
 
-def download(
-    link: CommandLink, mission_type: int = FENCE, *, timeout_s: float = ANSWER_TIMEOUT_S
-) -> list[MissionItem]:
-    """The items of ``mission_type`` on the vehicle (the fence by default), in order."""
-    tr = _Transaction(link, mission_type, "fence download" if mission_type == FENCE else "mission download")
-    tr.send(link.mav.mission_request_list_encode(tr.sysid, tr.compid, mission_type))
-    count_msg = tr.expect(lambda m: m._type == "MISSION_COUNT", timeout_s, "MISSION_REQUEST_LIST")
-    items: list[MissionItem] = []
-    for seq in range(int(count_msg.count)):
-        tr.send(link.mav.mission_request_int_encode(tr.sysid, tr.compid, seq, mission_type))
-        item = tr.expect(_item_answer(seq), ITEM_TIMEOUT_S, f"MISSION_REQUEST_INT {seq}")
-        items.append(MissionItem.of(item))
-    link.send(link.mav.mission_ack_encode(tr.sysid, tr.compid, M.MAV_MISSION_ACCEPTED, mission_type))
-    return items
+class MissionLink(CommandLink):
+    """A vehicle connection that transfers missions and fences (module docstring); one at a time."""
 
-
-def upload(
-    link: CommandLink,
-    items: Sequence[MissionItem],
-    mission_type: int = FENCE,
-    *,
-    timeout_s: float = ANSWER_TIMEOUT_S,
-) -> None:
-    """Replace the vehicle's items of ``mission_type`` with ``items`` (none: clear them)."""
-    tr = _Transaction(link, mission_type, "fence upload" if mission_type == FENCE else "mission upload")
-    tr.send(link.mav.mission_count_encode(tr.sysid, tr.compid, len(items), mission_type))
-    stage = "MISSION_COUNT"
-    wait_s = timeout_s
-    while True:
-        msg = tr.expect(
-            lambda m: m._type in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"), wait_s, stage
+    def download_mission(
+        self, mission_type: int = FENCE, *, timeout_s: float = ANSWER_TIMEOUT_S
+    ) -> list[MissionItem]:
+        """The items of ``mission_type`` on the vehicle (the fence by default), in order."""
+        tr = _Transaction(
+            self, mission_type, "fence download" if mission_type == FENCE else "mission download"
         )
-        if msg._type == "MISSION_ACK":
-            if msg.type == M.MAV_MISSION_ACCEPTED:
-                return
-            if msg.type not in FINAL_LATER:
-                raise tr.refused(msg, stage)
-            continue
-        seq = int(msg.seq)
-        if not 0 <= seq < len(items):
-            raise MissionError(f"{link.name}: the vehicle asked for item {seq} of {len(items)}")
-        it = items[seq]
-        tr.send(
-            link.mav.mission_item_int_encode(
-                tr.sysid, tr.compid, seq, it.frame, it.command, 0, 0,
-                it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, mission_type,
+        tr.send(self.mav.mission_request_list_encode(tr.sysid, tr.compid, mission_type))
+        count_msg = tr.expect(lambda m: m._type == "MISSION_COUNT", timeout_s, "MISSION_REQUEST_LIST")
+        items: list[MissionItem] = []
+        for seq in range(int(count_msg.count)):
+            tr.send(self.mav.mission_request_int_encode(tr.sysid, tr.compid, seq, mission_type))
+            item = tr.expect(_item_answer(seq), ITEM_TIMEOUT_S, f"MISSION_REQUEST_INT {seq}")
+            items.append(MissionItem.of(item))
+        self.send(self.mav.mission_ack_encode(tr.sysid, tr.compid, M.MAV_MISSION_ACCEPTED, mission_type))
+        return items
+
+    def upload_mission(
+        self, items: Sequence[MissionItem], mission_type: int = FENCE, *, timeout_s: float = ANSWER_TIMEOUT_S
+    ) -> None:
+        """Replace the vehicle's items of ``mission_type`` with ``items`` (none: clear them)."""
+        tr = _Transaction(self, mission_type, "fence upload" if mission_type == FENCE else "mission upload")
+        tr.send(self.mav.mission_count_encode(tr.sysid, tr.compid, len(items), mission_type))
+        stage = "MISSION_COUNT"
+        wait_s = timeout_s
+        while True:
+            msg = tr.expect(
+                lambda m: m._type in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"), wait_s, stage
             )
-        )  # fmt: skip
-        stage, wait_s = f"item {seq}", ITEM_TIMEOUT_S
+            if msg._type == "MISSION_ACK":
+                if msg.type == M.MAV_MISSION_ACCEPTED:
+                    return
+                if msg.type not in FINAL_LATER:
+                    raise tr.refused(msg, stage)
+                continue
+            seq = int(msg.seq)
+            if not 0 <= seq < len(items):
+                raise MissionError(f"{self.name}: the vehicle asked for item {seq} of {len(items)}")
+            it = items[seq]
+            tr.send(
+                self.mav.mission_item_int_encode(
+                    tr.sysid, tr.compid, seq, it.frame, it.command, 0, 0,
+                    it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, mission_type,
+                )
+            )  # fmt: skip
+            stage, wait_s = f"item {seq}", ITEM_TIMEOUT_S
 
-
-def clear(link: CommandLink, mission_type: int = FENCE, *, timeout_s: float = ANSWER_TIMEOUT_S) -> None:
-    """MISSION_CLEAR_ALL of ``mission_type``."""
-    tr = _Transaction(link, mission_type, "fence clear" if mission_type == FENCE else "mission clear")
-    tr.send(link.mav.mission_clear_all_encode(tr.sysid, tr.compid, mission_type))
-    ack = tr.expect(lambda m: m._type == "MISSION_ACK", timeout_s, "MISSION_CLEAR_ALL")
-    if ack.type != M.MAV_MISSION_ACCEPTED:
-        raise tr.refused(ack, "MISSION_CLEAR_ALL")
+    def clear_mission(self, mission_type: int = FENCE, *, timeout_s: float = ANSWER_TIMEOUT_S) -> None:
+        """MISSION_CLEAR_ALL of ``mission_type``."""
+        tr = _Transaction(self, mission_type, "fence clear" if mission_type == FENCE else "mission clear")
+        tr.send(self.mav.mission_clear_all_encode(tr.sysid, tr.compid, mission_type))
+        ack = tr.expect(lambda m: m._type == "MISSION_ACK", timeout_s, "MISSION_CLEAR_ALL")
+        if ack.type != M.MAV_MISSION_ACCEPTED:
+            raise tr.refused(ack, "MISSION_CLEAR_ALL")

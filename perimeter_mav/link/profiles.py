@@ -209,6 +209,7 @@ class AutopilotProfile:
     guided_mode: str  # the mode that follows external setpoints
     hold_mode: str  # where the vehicle is left at the end, or when the other one failed
     land_mode: str  # the mode that lands it where it is (an air vehicle after the identification)
+    rtl_mode: str  # the mode that returns it home (and lands an air vehicle there)
     stream_before_guided: bool  # setpoints must already stream before the guided mode is accepted
     takeoff: TakeoffKind  # "command": NAV_TAKEOFF; "setpoint": a target above takes off; "none": rover
     setpoints_during_takeoff: bool  # False: a target before the climb is done cancels the takeoff
@@ -238,6 +239,9 @@ class AutopilotProfile:
     min_sats_param: str | None = None  # the satellites the estimator needs (PX4 EKF2_REQ_NSATS)
     #: the battery: (low-voltage threshold of the pack, V), or per cell (PX4: BAT1_V_EMPTY x BAT1_N_CELLS)
     battery_low_params: tuple[str, ...] = ()
+    #: the remaining % is a count of what was drawn since boot from a capacity parameter (ArduPilot: 100 % at
+    #: boot whatever the pack), not an estimate of the pack
+    battery_pct_counted: str | None = None
 
     @property
     def flavour(self) -> Flavour:
@@ -363,6 +367,7 @@ ARDUPILOT_COPTER = AutopilotProfile(
     guided_mode="GUIDED",
     hold_mode="BRAKE",
     land_mode="LAND",
+    rtl_mode="RTL",
     stream_before_guided=False,
     takeoff="command",
     setpoints_during_takeoff=False,
@@ -377,6 +382,7 @@ ARDUPILOT_COPTER = AutopilotProfile(
     failsafes=_AP_COPTER_FAILSAFES,
     hdop_limit_param="GPS_HDOP_GOOD",
     battery_low_params=("BATT_LOW_VOLT",),
+    battery_pct_counted="BATT_CAPACITY",
 )
 ARDUPILOT_ROVER = AutopilotProfile(
     key="ardupilot-rover",
@@ -385,6 +391,7 @@ ARDUPILOT_ROVER = AutopilotProfile(
     guided_mode="GUIDED",
     hold_mode="HOLD",
     land_mode="HOLD",  # a rover does not land: it stops
+    rtl_mode="RTL",
     stream_before_guided=False,
     takeoff="none",
     setpoints_during_takeoff=True,
@@ -403,6 +410,7 @@ ARDUPILOT_ROVER = AutopilotProfile(
     failsafes=_AP_ROVER_FAILSAFES,
     hdop_limit_param="GPS_HDOP_GOOD",
     battery_low_params=("BATT_LOW_VOLT",),
+    battery_pct_counted="BATT_CAPACITY",
 )
 PX4_MULTICOPTER = AutopilotProfile(
     key="px4-multicopter",
@@ -411,6 +419,7 @@ PX4_MULTICOPTER = AutopilotProfile(
     guided_mode="OFFBOARD",
     hold_mode="AUTO.LOITER",
     land_mode="AUTO.LAND",
+    rtl_mode="AUTO.RTL",
     stream_before_guided=True,
     takeoff="setpoint",
     setpoints_during_takeoff=True,
@@ -436,6 +445,7 @@ PX4_ROVER = AutopilotProfile(
     guided_mode="OFFBOARD",
     hold_mode="AUTO.LOITER",
     land_mode="AUTO.LOITER",  # a rover does not land: it stops
+    rtl_mode="AUTO.RTL",
     stream_before_guided=True,
     takeoff="none",
     setpoints_during_takeoff=True,

@@ -15,6 +15,7 @@ The link is built in rooms, each a class on top of the one before (docs/architec
 - :class:`~perimeter_mav.link.connection.VehicleConnection`: the channel read into the state (``pump``,
   ``wait_until``), the handshake, the typed errors of a link that cannot work;
 - :class:`~perimeter_mav.link.commands.CommandLink`: commands, parameters, telemetry rates, modes;
+- :class:`~perimeter_mav.link.missions.MissionLink`: the mission protocol (the fence up, down, cleared);
 - :class:`VehicleLink` (here): position setpoints, their lockstep stamps, and the lockstep advances.
 """
 
@@ -26,7 +27,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perimeter_mav.link.channel import LinkCounters
-from perimeter_mav.link.commands import CommandLink
 from perimeter_mav.link.errors import (
     CommandRefusedError,
     CommandTimeoutError,
@@ -36,6 +36,7 @@ from perimeter_mav.link.errors import (
     NoListenerError,
     SigningError,
 )
+from perimeter_mav.link.missions import MissionLink
 from perimeter_mav.link.telemetry_state import Heartbeat, LocalState, StatusText, SysStatus
 from perimeter_mav.mavcodec import FrameEncoder
 from perimeter_mav.mavwire import MAV_CMD_LOCKSTEP_ADVANCE
@@ -73,7 +74,7 @@ __all__ = [
 ]
 
 
-class VehicleLink(CommandLink):
+class VehicleLink(MissionLink):
     """Client side of one autopilot connection (see the module docstring); setpoints and lockstep here.
 
     Construct it as :class:`~perimeter_mav.link.connection.VehicleConnection` (the endpoint URL, ``name``,

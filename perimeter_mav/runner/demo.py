@@ -16,6 +16,7 @@ from perimeter_mav.link.router import GcsRouter
 from perimeter_mav.link.tlog import LINK_DEFENDER_RX, LINK_INTRUDER_RX, TlogWriter
 from perimeter_mav.link.vehicle_link import LocalState, VehicleLink
 from perimeter_mav.records import GameResult
+from perimeter_mav.runner.abort import AbortAction
 from perimeter_mav.runner.game_runner import GameRunner
 from perimeter_mav.runner.mux import Attachment
 from perimeter_mav.runner.processes import SimPool, SimProcess, VehicleStart, sim_pair
@@ -82,6 +83,8 @@ def play_on_links(
     sensors: tuple[Sensor | None, Sensor | None] = (None, None),
     tlog: str | Path | None = None,
     gcs: str | None = None,
+    preflight: bool = True,
+    on_abort: AbortAction = "hold",
 ) -> GameResult:
     """Connect to two vehicles and play the scenario; always returns a result.
 
@@ -89,6 +92,8 @@ def play_on_links(
     experiments' seeded position noise. ``tlog``: write every frame of both links there
     (:class:`~perimeter_mav.link.tlog.TlogWriter`); ``gcs``: mirror both vehicles to a ground station at
     that endpoint and route its frames back (:class:`~perimeter_mav.link.router.GcsRouter`).
+    ``preflight``: check the vehicles before arming (False: skipped, logged); ``on_abort``: what Ctrl-C /
+    SIGTERM does to the vehicles (a second Ctrl-C within 3 s lands them all).
     """
     warn_ = warn or log
     d = VehicleLink(defender_url, name="defender", signing_key=signing_key, sensor=sensors[0])
@@ -116,6 +121,8 @@ def play_on_links(
             warn=warn,
             center=center,
             attachments=attachments,
+            preflight=preflight,
+            on_abort=on_abort,
         )
         result = runner.run()
         result.defender_url, result.intruder_url = defender_url, intruder_url
@@ -213,6 +220,7 @@ def run_sim_game(
     pool: SimPool | None = None,
     tlog: str | Path | None = None,
     gcs: str | None = None,
+    on_abort: AbortAction = "hold",
 ) -> GameResult:
     """Play the scenario on two perimeter-sim processes: fresh ones, or a ``pool``'s pair reset for it.
 
@@ -248,6 +256,7 @@ def run_sim_game(
             sensors=sensors,
             tlog=tlog,
             gcs=gcs,
+            on_abort=on_abort,
         )
         result.autopilot = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
         result.vehicles = {"defender": dp.ready_line, "intruder": ap.ready_line}
@@ -285,6 +294,7 @@ def run_sitl_game(
     warn: Callable[[str], None] | None = None,
     tlog: str | Path | None = None,
     gcs: str | None = None,
+    on_abort: AbortAction = "hold",
 ) -> GameResult:
     """Play the scenario on real SITL vehicles started from a build, in realtime at ``speedup``.
 
@@ -311,6 +321,7 @@ def run_sitl_game(
             warn=warn,
             tlog=tlog,
             gcs=gcs,
+            on_abort=on_abort,
         )
         result.autopilot = {"defender": f"{autopilot} SITL", "intruder": f"{autopilot} SITL"}
         result.vehicles = {"defender": procs[0].ready_line, "intruder": procs[1].ready_line}

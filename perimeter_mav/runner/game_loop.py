@@ -92,8 +92,7 @@ class GameLoop:
         self.events("game start")
         t0 = ticker.sim_time_s  # the game clock starts here, on the vehicles' time
         self.recorder.scene(R_m=s.R_m, fence_radius_m=s.fence_radius, fence_altitude_m=s.fence_altitude)
-        stats.wall_start_s = time.monotonic()
-        stats.cpu_start_s = time.process_time()
+        stats.start((dlink, alink))
         detector = TerminalDetector(s)
         while True:
             ticker.step(fresh_states=True)

@@ -14,9 +14,14 @@ vehicle's :class:`~perimeter_mav.link.profiles.AutopilotProfile`; the runner nev
 - :mod:`~perimeter_mav.runner.start`: both vehicles to their start points;
 - :class:`~perimeter_mav.runner.game_loop.GameLoop`: the cross-feedback loop.
 
-From arming on, the :class:`~perimeter_mav.runner.supervision.Supervisor` watches both vehicles: an
-unexpected disarm or mode change ends the game (``vehicle_disarmed`` / ``mode_changed``), the other vehicle
-is held, the result is written. Every STATUSTEXT goes into the event log.
+Before arming: the preflight (:mod:`~perimeter_mav.runner.preflight`; a failed check ends the run with
+``preflight_failed``, nothing armed) and the game's fence on both autopilots
+(:meth:`~perimeter_mav.runner.session.VehicleSession.install_fence`). From arming on, the
+:class:`~perimeter_mav.runner.supervision.Supervisor` watches both vehicles: an unexpected disarm or mode
+change ends the game (``vehicle_disarmed`` / ``mode_changed``), a fence breach the autopilot reports
+``fence_breached`` (that vehicle is left to its autopilot), the other vehicle is held, the result is written.
+Ctrl-C / SIGTERM: every vehicle takes the ``on_abort`` action; a second Ctrl-C within 3 s lands them all at
+once (:mod:`~perimeter_mav.runner.abort`). Every STATUSTEXT goes into the event log.
 """
 
 from __future__ import annotations
@@ -35,17 +40,21 @@ from perimeter_mav.link.errors import LinkError, LinkLostError
 from perimeter_mav.link.frames import GameFrameMap
 from perimeter_mav.link.vehicle_link import VehicleLink
 from perimeter_mav.records import GameResult, TerminalRecord
+from perimeter_mav.runner.abort import AbortAction, AbortSignals, LandAllNow, land_all_now, stop_all
 from perimeter_mav.runner.actuation import Actuator, Fence, FenceError, OnHemisphere, OnLevel
+from perimeter_mav.runner.autopilot_fence import SPEED_CAP_FACTOR, AutopilotFence
 from perimeter_mav.runner.game_loop import GameLoop, Player
 from perimeter_mav.runner.mux import Attachment
 from perimeter_mav.runner.outcome import apply_outcome, first_order_reference
-from perimeter_mav.runner.session import SessionError, VehicleSession, hold_all, wait_ready
+from perimeter_mav.runner.preflight import PreflightError, PreflightReport, plans_for, run_preflight
+from perimeter_mav.runner.session import SessionError, VehicleSession, wait_ready
 from perimeter_mav.runner.start import StartPlan, prepare_in_waves, transit
 from perimeter_mav.runner.stats import LoopStats, link_summary
-from perimeter_mav.runner.supervision import SupervisionError
+from perimeter_mav.runner.supervision import FENCE_BREACHED, SupervisionError
 from perimeter_mav.runner.ticker import EventLog, Ticker
 from perimeter_mav.scenario import Scenario
 from perimeter_mav.strategy import GameParams, Observation, make_strategy
+from perimeter_mav.team_scenario import team_from_scenario
 from perimeter_mav.telemetry.base import NullRecorder, Recorder
 
 FloatArray = NDArray[np.float64]
@@ -68,12 +77,15 @@ class GameRunner:
         warn: Callable[[str], None] | None = None,
         center: tuple[float, float, float] | None = None,
         attachments: Sequence[Attachment] = (),
+        preflight: bool = True,
+        on_abort: AbortAction = "hold",
     ) -> None:
         """Set up both players; nothing is sent before :meth:`run`.
 
         ``log`` gets the event log line by line; ``warn`` (default ``log``) what must be seen even when the
         log is quiet: warnings and errors, the vehicles' STATUSTEXTs of WARNING and worse. ``attachments``
-        ride along on the links (a .tlog writer, a ground-station router).
+        ride along on the links (a .tlog writer, a ground-station router). ``preflight``: run the preflight
+        before arming (False: skipped, and logged); ``on_abort``: what Ctrl-C / SIGTERM does to the vehicles.
         """
         s = self.scenario = scenario
         self.lockstep = lockstep
@@ -111,6 +123,11 @@ class GameRunner:
             period_s=s.dt_s,
             setpoint_frame=frame_kind,
         )
+        self.autopilot_fence = AutopilotFence(self.center, s.fence_radius, s.fence_altitude, s.fence_action)
+        self.run_preflight = preflight
+        self.preflight: PreflightReport | None = None
+        self.on_abort: AbortAction = on_abort
+        self.signals = AbortSignals(log=warn or log)
         self.stats = LoopStats()
         self.loop = GameLoop(
             s,
@@ -142,12 +159,18 @@ class GameRunner:
     def bring_to_start(self) -> None:
         """Ready, mapped to the game frame, armed, airborne (the defender), both still at their start points."""
         s = self.scenario
-        wait_ready(self.ticker, self.events, self.sessions, s.ready_timeout_s)
+        try:
+            wait_ready(self.ticker, self.events, self.sessions, s.ready_timeout_s)
+        except SessionError as exc:
+            if self.run_preflight:
+                self.preflight_checks(not_ready=str(exc))  # what fails, in the preflight's lines
+            raise
         for session in self.sessions:
             session.frame = GameFrameMap(self.center, session.link.geo_origin())
             session.event(
                 f"ready; local origin at {np.round(session.frame.b, 3).tolist()} m in the game frame"
             )
+        self.before_arming()
         d0, a0 = s.start_points_g_m()
         defender = StartPlan(self.defender_actuator, d0, takeoff_altitude_m=s.takeoff_altitude_m)
         intruder = StartPlan(
@@ -165,6 +188,34 @@ class GameRunner:
             tolerance_m=s.start_tolerance_m,
             timeout_s=s.start_timeout_s,
         )
+
+    def before_arming(self) -> None:
+        """The preflight (unless skipped: logged), then the game's fence on every autopilot."""
+        if self.run_preflight:
+            self.preflight_checks()
+        else:
+            self.events("preflight skipped (--skip-preflight): arming without it", "warning")
+        for session in self.sessions:
+            session.install_fence(self.autopilot_fence)
+
+    def preflight_checks(self, *, not_ready: str | None = None) -> None:
+        """The preflight, every line in the event log; :class:`PreflightError` if a check failed.
+
+        With ``not_ready`` (the vehicles never became ready to arm) it fails whatever the checks say; they
+        say what fails.
+        """
+        sessions = {session.name: session for session in self.sessions}
+        plans, run = plans_for(team_from_scenario(self.scenario), sessions, self.autopilot_fence)
+        report = run_preflight(self.ticker, plans, run)
+        self.preflight = report
+        for check in report.checks:
+            self.events(f"preflight: {check.line()}", "warning" if check.status == "fail" else "info")
+        self.events(report.lines()[-1], "info" if report.ok else "error")
+        if not report.ok or not_ready:
+            fails = "; ".join(f"{c.vehicle} {c.name}: {c.value} ({c.limit})" for c in report.failures)
+            raise PreflightError(
+                ", ".join(w for w in (not_ready, f"preflight failed, nothing armed: {fails}") if w)
+            )
 
     def _approach_point(self, d0: FloatArray, a0: FloatArray) -> FloatArray | None:
         """Where a ground intruder lines up (profiles with ``line_up``): ``approach_m`` behind its start point.
@@ -186,12 +237,26 @@ class GameRunner:
         return out
 
     def apply_speed_limits(self) -> None:
-        """Carrot mode: cap each vehicle at its player's speed, remembering the old values."""
+        """Cap each vehicle's speed parameters for the game, remembering the old values.
+
+        Carrot mode with ``limit_speed``: at its player's speed (the carrot is flown at the autopilot's
+        speed). Otherwise lowered to SPEED_CAP_FACTOR times it where they are higher: what someone else's
+        setpoint can make it fly, and so how far past the fence it goes before the autopilot's action.
+        """
         s = self.scenario
+        exact = s.command_mode == "carrot" and s.limit_speed
         for session, speed in ((self.defender, s.defender_speed_mps), (self.intruder, s.intruder_speed_mps)):
-            session.set_for_run(
-                session.profile.speed_limits(speed), f"speed limited to {speed:g} m/s for the game"
-            )
+            if exact:
+                session.set_for_run(
+                    session.profile.speed_limits(speed), f"speed limited to {speed:g} m/s for the game"
+                )
+            else:
+                cap = SPEED_CAP_FACTOR * speed
+                session.set_for_run(
+                    session.profile.speed_limits(cap),
+                    f"speed capped at {cap:g} m/s for the game",
+                    only_lower=True,
+                )
 
     def apply_gcs_failsafe(self) -> None:
         """Arm each autopilot's own link-loss failsafe for the game (``[control] gcs_failsafe``)."""
@@ -210,36 +275,54 @@ class GameRunner:
         terminal: tuple[TerminalRecord, TerminalRecord | None] | None = None
         failure: tuple[str, str] | None = None  # (terminal_event, error)
         hold = list(self.sessions)
+        action: AbortAction = "hold"
         warm_up()  # compile / load the solver kernels now: never inside the start procedure or the game
-        try:
-            self.connect()
-            self.bring_to_start()
-            if self.scenario.command_mode == "carrot" and self.scenario.limit_speed:
+        with self.signals:
+            try:
+                self.connect()
+                self.bring_to_start()
                 self.apply_speed_limits()
-            self.apply_gcs_failsafe()
-            terminal = self.loop.play()
-        except KeyboardInterrupt:
-            failure = ("interrupted", "interrupted (Ctrl-C): both vehicles put into hold")
-        except SupervisionError as exc:
-            # the vehicle that misbehaved is left alone (a pilot may have it); the other one holds
-            failure = (exc.event, str(exc))
-            hold = [session for session in self.sessions if session.name != exc.role]
-            self.events(str(exc), "error")
-        except (LinkError, FenceError, SessionError) as exc:
-            failure = ("link_lost" if isinstance(exc, LinkLostError) else "aborted", str(exc))
-            self.events(str(exc), "error")
-        finally:
-            self._wind_down(hold)
+                self.apply_gcs_failsafe()
+                terminal = self.loop.play()
+            except KeyboardInterrupt:
+                action = self.on_abort
+                why = "Ctrl-C" if self.signals.signal_name in (None, "SIGINT") else self.signals.signal_name
+                failure = ("interrupted", f"interrupted ({why}): every vehicle to {action}")
+                self.events(failure[1], "warning")
+            except SupervisionError as exc:
+                # the vehicle that misbehaved is left alone (a pilot or its own fence action has it)
+                failure = (exc.event, str(exc))
+                hold = [session for session in self.sessions if session.name != exc.role]
+                if exc.event == FENCE_BREACHED:
+                    next(s for s in self.sessions if s.name == exc.role).leave_alone()
+                self.events(str(exc), "error")
+            except PreflightError as exc:
+                failure = ("preflight_failed", str(exc))
+                self.events(str(exc), "error")
+            except (LinkError, FenceError, SessionError) as exc:
+                failure = ("link_lost" if isinstance(exc, LinkLostError) else "aborted", str(exc))
+                self.events(str(exc), "error")
+            finally:
+                self._wind_down(hold, action)
         return self._result(terminal, failure)
 
-    def _wind_down(self, hold: list[VehicleSession]) -> None:
-        """Hold, restore the parameters, flush the attachments (Ctrl-C here is ignored: it must finish)."""
+    def _wind_down(self, stop: list[VehicleSession], action: AbortAction) -> None:
+        """Stop the vehicles (hold, or the abort action), restore their parameters and fences, flush.
+
+        A second Ctrl-C within 3 s lands every vehicle at once instead (:mod:`~perimeter_mav.runner.abort`).
+        """
         if not self.stats.wall_end_s:
             self.stats.wall_end_s = time.monotonic()
+        self.signals.begin()
         with contextlib.suppress(KeyboardInterrupt):
-            hold_all(self.ticker, hold)
-            for session in self.sessions:
-                session.restore_params()
+            try:
+                stop_all(self.ticker, stop, action)
+                for session in self.sessions:
+                    session.restore_params()
+                    session.restore_fence()
+            except LandAllNow:
+                self.events("second Ctrl-C: landing every vehicle at once", "warning")
+                land_all_now(self.ticker, [s for s in self.sessions if not s.left_alone])
             self.ticker.mux.flush_attachments()
         self.stats.lockstep_repeats = self.ticker.timebase.repeats
 
@@ -255,7 +338,8 @@ class GameRunner:
             lockstep=self.lockstep,
             loop=self.stats.summary(),
             events=self.events.events,
-            links={session.name: link_summary(session.link) for session in self.sessions},
+            links={session.name: link_summary(session.link, self.stats) for session in self.sessions},
+            preflight=None if self.preflight is None else self.preflight.to_json(),
         )
         if terminal is not None:
             apply_outcome(result, s, *terminal)

@@ -1,4 +1,4 @@
-"""One vehicle of a run: connect, readiness, mode, arm, take-off, judged commands, parameters, hold.
+"""One vehicle of a run: connect, readiness, mode, arm, take-off, judged commands, parameters, fence, hold.
 
 A :class:`VehicleSession` holds what the runner knows of one vehicle (its link, its
 :class:`~perimeter_mav.link.profiles.AutopilotProfile`, its map to the game frame) and the procedures that
@@ -8,6 +8,12 @@ period to wait. :func:`run_together` runs any number of them side by side, one
 the time of one; :func:`run_alone` runs one. Written as plain sequences, they read like the checklist a pilot
 would follow: a generator for each vehicle, no threads.
 
+The fence on the autopilot (:meth:`VehicleSession.install_fence`): the vehicle's own fence saved, the game's
+uploaded, read back and compared, its parameters set (and read back) for the run; afterwards
+(:meth:`VehicleSession.restore_fence`, :meth:`VehicleSession.restore_params`) what was there before goes
+back, read back again. A vehicle the runner leaves alone (the autopilot flying it back from a breach) keeps
+the game's fence and parameters (:meth:`VehicleSession.leave_alone`).
+
 Judged commands. A lost ACK makes the link retry, and a real autopilot refuses some retries of a command that
 did work (ArduPilot: arming an armed vehicle, a takeoff while already climbing). So a refusal or a timeout
 counts as success when the vehicle shows the effect within ``JUDGE_WAIT_S`` (:meth:`VehicleSession.judged`).
@@ -16,6 +22,7 @@ counts as success when the vehicle shows the effect within ``JUDGE_WAIT_S`` (:me
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Callable, Generator, Iterator, Sequence
 from typing import TypeVar
 
@@ -23,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perimeter_mav.game.frames import norm
+from perimeter_mav.link import missions
 from perimeter_mav.link.errors import (
     CommandRefusedError,
     CommandTimeoutError,
@@ -34,6 +42,7 @@ from perimeter_mav.link.profiles import AutopilotProfile, UnsupportedAutopilotEr
 from perimeter_mav.link.vehicle_link import Heartbeat, StatusText, VehicleLink
 from perimeter_mav.mavwire import mavlink2 as M
 from perimeter_mav.records import Level
+from perimeter_mav.runner.autopilot_fence import AutopilotFence
 from perimeter_mav.runner.mux import Stream
 from perimeter_mav.runner.ticker import EventLog, Ticker
 
@@ -85,6 +94,8 @@ class VehicleSession:
         self.profile_: AutopilotProfile | None = None
         self.frame: GameFrameMap | None = None  # the vehicle's local frame in the game frame (once ready)
         self._restore: list[tuple[str, float]] = []  # parameters changed for the run: (name, old value)
+        self._saved_fence: list[missions.MissionItem] | None = None  # the vehicle's fence before the run
+        self.left_alone = False  # the autopilot flies it (a breach): its fence and parameters stay
         ticker.supervisor.watch(name, link)
         if say_statustexts:
             link.on_statustext = self._on_statustext
@@ -282,28 +293,141 @@ class VehicleSession:
         self.event(f"armed in {self.link.mode_name}")
 
     # ----------------------------------------------------------------- parameters
-    def set_for_run(self, values: dict[str, float], why: str) -> None:
-        """Set autopilot parameters for the run, remembering the old values (:meth:`restore_params`)."""
+    def set_for_run(
+        self, values: dict[str, float], why: str, *, required: bool = False, only_lower: bool = False
+    ) -> None:
+        """Set autopilot parameters for the run, remembering the old values (:meth:`restore_params`).
+
+        A parameter this autopilot does not have is skipped, unless ``required`` (then :class:`SessionError`,
+        as for a value it does not keep); ``only_lower``: a parameter already at or below its value stays.
+        """
         done = []
+        olds = self.link.get_params(list(values))
         for name, value in values.items():
-            try:
-                old = self.link.get_param(name)
-                self.link.set_param(name, value)
-            except LinkError:
+            old = olds[name]
+            if old is None:
+                if required:
+                    raise SessionError(f"{self.name}: {why}: this autopilot has no parameter {name}")
                 continue  # this autopilot does not have that parameter
+            if only_lower and old <= value:
+                continue
+            try:
+                kept = self.link.set_param(name, value)
+            except LinkError as exc:
+                if required:
+                    raise SessionError(
+                        f"{self.name}: {why}: {name} = {value:g} could not be set: {exc}"
+                    ) from None
+                continue
             self._restore.append((name, old))
-            done.append(f"{name}={value:g}")
+            if required and not math.isclose(kept, value, rel_tol=1e-5, abs_tol=1e-5):
+                raise SessionError(
+                    f"{self.name}: {why}: {name} set to {value:g}, the autopilot kept {kept:g}"
+                )
+            done.append(f"{name}={kept:g}")
         if done:
             self.event(f"{why} ({', '.join(done)})")
 
     def restore_params(self) -> None:
-        """Put back the parameters changed for the run, newest first (best effort: failures are logged)."""
+        """Put back the parameters changed for the run, newest first, each read back (failures are logged)."""
+        if self.left_alone:
+            if self._restore:
+                names = ", ".join(name for name, _ in self._restore)
+                self.event(f"left to the autopilot: its game parameters stay ({names})", "warning")
+            return
+        wanted: dict[str, float] = {}
         while self._restore:
             name, old = self._restore.pop()
             try:
                 self.link.set_param(name, old)
             except Exception as exc:  # restoring must not mask the outcome
                 self.event(f"could not restore {name} = {old:g}: {exc}", "warning")
+                continue
+            wanted[name] = old
+        if not wanted:
+            return
+        try:
+            back = self.link.get_params(list(wanted))
+        except Exception as exc:
+            self.event(f"parameters restored; could not read them back: {exc}", "warning")
+            return
+        wrong = [f"{n} {back[n]} (wanted {v:g})" for n, v in wanted.items() if not _same(back[n], v)]
+        if wrong:
+            self.event(f"parameters restored, but the autopilot reads back {', '.join(wrong)}", "warning")
+        else:
+            self.event(
+                f"parameters restored and read back ({', '.join(f'{n}={v:g}' for n, v in wanted.items())})"
+            )
+
+    # ----------------------------------------------------------------- the fence on the autopilot
+    def fence_params(self, fence: AutopilotFence) -> dict[str, float]:
+        """The parameters that enable ``fence`` on this vehicle (the ceiling counted from its home)."""
+        home = self.link.home
+        home_alt = fence.center.alt_m if home is None else home[2]
+        return self.profile.fence_params(fence.action, round(fence.ceiling_above_m(home_alt), 2))
+
+    def install_fence(self, fence: AutopilotFence) -> None:
+        """The game's fence on the autopilot (module docstring); :class:`SessionError` if it cannot be.
+
+        Home and the vehicle must be inside (PX4 drops a fence that does not hold home, silently but for a
+        STATUSTEXT, while acknowledging it): checked here first.
+        """
+        link = self.link
+        if self.profile.fence is None:
+            return
+        for what, geo in (("home", link.home), ("position", link.global_pos)):
+            if geo is not None and (d := fence.distance_m(geo[0], geo[1])) >= fence.radius_m:
+                raise SessionError(
+                    f"{self.name}: its {what} is {d:.1f} m from the centre, outside the fence (radius "
+                    f"{fence.radius_m:g} m): the autopilot would refuse or drop it"
+                )
+        item = fence.item()
+        try:
+            self._saved_fence = link.download_mission()
+            link.upload_mission([item])
+            back = link.download_mission()
+        except missions.MissionError as exc:
+            raise SessionError(str(exc)) from None
+        if not missions.same_items(back, [item]):
+            got = "; ".join(it.describe() for it in back) or "no items"
+            raise SessionError(f"{self.name}: fence read back as {got}, uploaded {item.describe()}")
+        self.set_for_run(self.fence_params(fence), f"fence on, breach action {fence.action}", required=True)
+        saved = len(self._saved_fence)
+        self.event(
+            f"fence on the autopilot: {item.describe()}, read back equal "
+            f"({saved} item{'s' if saved != 1 else ''} of its own saved)"
+        )
+        self.ticker.supervisor.watch_fence(self.name)
+
+    def restore_fence(self) -> None:
+        """The vehicle's own fence back (or none), read back and compared (best effort: failures are logged)."""
+        saved, self._saved_fence = self._saved_fence, None
+        if saved is None:
+            return
+        if self.left_alone:
+            self.event("left to the autopilot: the game's fence stays on it", "warning")
+            return
+        link = self.link
+        try:
+            if saved:
+                link.upload_mission(saved)
+            else:
+                link.clear_mission()
+            back = link.download_mission()
+        except Exception as exc:  # restoring must not mask the outcome
+            self.event(f"could not restore its fence ({len(saved)} items): {exc}", "warning")
+            return
+        if missions.same_items(back, saved):
+            self.event(f"fence restored: {len(saved)} item{'s' if len(saved) != 1 else ''}, read back equal")
+        else:
+            self.event(
+                f"fence restored with {len(saved)} items, the autopilot reads back {len(back)}", "warning"
+            )
+
+    def leave_alone(self) -> None:
+        """The autopilot flies this vehicle now (a fence breach): no hold, no restore; the supervisor lets go."""
+        self.left_alone = True
+        self.ticker.supervisor.release(self.name)
 
     # ----------------------------------------------------------------- the end
     def hold_point_ned(self) -> FloatArray | None:
@@ -337,6 +461,10 @@ class VehicleSession:
     def link_healthy(self) -> bool:
         """Heard from within half its link timeout."""
         return self.link.age_s() <= 0.5 * self.link.link_timeout_s
+
+
+def _same(value: float | None, wanted: float) -> bool:
+    return value is not None and math.isclose(value, wanted, rel_tol=1e-5, abs_tol=1e-5)
 
 
 def hold_all(ticker: Ticker, sessions: Sequence[VehicleSession]) -> None:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import statistics
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +35,22 @@ class LoopStats:
     send_us: list[float] = field(default_factory=list)  # deciding done -> last setpoint sent
     cpu_start_s: float = 0.0  # time.process_time() at the game's start and end
     cpu_end_s: float = 0.0
+    bytes_at_start: dict[str, tuple[int, int]] = field(default_factory=dict)  # link name -> (tx, rx) bytes
+
+    def start(self, links: Sequence[VehicleLink]) -> None:
+        """The game starts now: its wall and CPU clocks, and every link's byte counts."""
+        self.wall_start_s = time.monotonic()
+        self.cpu_start_s = time.process_time()
+        self.bytes_at_start = {link.name: (link.counters.tx_bytes, link.counters.rx_bytes) for link in links}
+
+    def bytes_per_s(self, link: VehicleLink) -> tuple[float | None, float | None]:
+        """Bytes per second sent and received on ``link`` over the game's wall time (None: no game)."""
+        start = self.bytes_at_start.get(link.name)
+        wall = self.wall_end_s - self.wall_start_s
+        if start is None or not self.wall_start_s or wall <= 0:
+            return None, None
+        c = link.counters
+        return (c.tx_bytes - start[0]) / wall, (c.rx_bytes - start[1]) / wall
 
     def summary(self) -> LoopSummary:
         """The loop statistics of the result."""
@@ -65,10 +83,14 @@ class LoopStats:
         )
 
 
-def link_summary(link: VehicleLink) -> LinkSummary:
-    """What went over one link: counts of messages, drops, repeats; the clock estimate."""
+def link_summary(link: VehicleLink, stats: LoopStats | None = None) -> LinkSummary:
+    """What went over one link: counts of messages, drops, repeats, bytes; the clock estimate.
+
+    With the loop's ``stats``, the bytes per second each way over the game's wall time.
+    """
     c = link.counters
     rtt = link.clock_sync.rtt_s
+    tx_bps, rx_bps = (None, None) if stats is None else stats.bytes_per_s(link)
     return LinkSummary(
         endpoint=str(link.endpoint),
         rx_messages=c.rx_messages,
@@ -79,4 +101,8 @@ def link_summary(link: VehicleLink) -> LinkSummary:
         tx_messages=c.tx_messages,
         timesync_rtt_ms=None if rtt is None else rtt * 1e3,
         clock_rate=link.clock_sync.rate() if link.clock_sync.ready else None,
+        tx_bytes=c.tx_bytes,
+        rx_bytes=c.rx_bytes,
+        tx_Bps=tx_bps,
+        rx_Bps=rx_bps,
     )

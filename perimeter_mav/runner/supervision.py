@@ -6,16 +6,27 @@ supervisor to check the latest heartbeats; a vehicle that disarmed, or changed m
 asking (a pilot taking over on the ground station, a failsafe RTL or LAND, an auto-disarm on the ground),
 raises :class:`SupervisionError` naming the vehicle, its mode and the autopilot's last message, and the
 game ends with ``terminal_event`` ``vehicle_disarmed`` or ``mode_changed``.
+
+Once the game's fence is on a vehicle (:meth:`Supervisor.watch_fence`) the supervisor also watches for the
+autopilot reporting a breach, whichever way its stack says it: ArduPilot's FENCE_STATUS ``breach_status``
+and the SYS_STATUS geofence bit unhealthy (Rover says nothing else), ArduCopter's "Polygon fence breached",
+PX4's "Geofence: ..." (PX4 has neither message nor bit). A breach ends the game with ``fence_breached`` and
+the autopilot's words, before the mode change that its action brings; the runner then leaves that vehicle to
+its autopilot (a mode change during PX4's hold would be a takeover that cancels its return or landing).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from perimeter_mav.link.vehicle_link import Heartbeat, VehicleLink
+from perimeter_mav.mavwire import mavlink2 as M
 
 VEHICLE_DISARMED = "vehicle_disarmed"
 MODE_CHANGED = "mode_changed"
+FENCE_BREACHED = "fence_breached"
+_BREACH_TYPES = {1: "minimum altitude", 2: "maximum altitude", 3: "boundary"}  # FENCE_BREACH
 
 
 class SupervisionError(RuntimeError):
@@ -32,6 +43,7 @@ class Expectation:
 
     armed: bool | None = None
     modes: set[str] = field(default_factory=set)
+    fence_since_s: float = math.inf  # the link's clock when the game's fence went on (inf: not watched)
 
 
 class Supervisor:
@@ -65,6 +77,11 @@ class Supervisor:
         if e.modes:
             e.modes.add(mode)
 
+    def watch_fence(self, role: str) -> None:
+        """From now on, a fence breach the autopilot reports ends the run (``fence_breached``)."""
+        e = self._expect.setdefault(role, Expectation())
+        e.fence_since_s = self._links[role].clock()
+
     def release(self, role: str | None = None) -> None:
         """Stop watching ``role`` (all vehicles with None): the runner is handing them back."""
         for r in [role] if role is not None else list(self._expect):
@@ -75,11 +92,20 @@ class Supervisor:
         """Raise :class:`SupervisionError` for the first vehicle that is not as expected."""
         passed = self._passed
         for role, link in self._links.items():
-            hb = link.heartbeat
-            if hb is None or passed.get(role) is hb:
-                continue
             e = self._expect.get(role)
             if e is None:
+                continue
+            if e.fence_since_s < math.inf:
+                words = fence_breach_words(link, e.fence_since_s)
+                if words is not None:
+                    raise SupervisionError(
+                        FENCE_BREACHED,
+                        role,
+                        f"{role}: the autopilot reports a fence breach: {words} (mode {link.mode_name}); "
+                        "its own fence action has it, the runner leaves it alone",
+                    )
+            hb = link.heartbeat
+            if hb is None or passed.get(role) is hb:
                 continue
             if e.armed and not hb.armed:
                 raise SupervisionError(
@@ -96,6 +122,23 @@ class Supervisor:
                     f"(expected {' or '.join(sorted(e.modes))})" + _last_words(link),
                 )
             passed[role] = hb
+
+
+def fence_breach_words(link: VehicleLink, since_s: float) -> str | None:
+    """The autopilot's report of a fence breach since ``since_s`` (the link's clock), in its words; else None."""
+    said = link.fence_breach_text
+    if said is not None and said.rx_mono_s >= since_s:
+        return f'"{said.text}"'
+    fs = link.fence_status
+    sys_status = link.sys_status
+    unhealthy = sys_status is not None and sys_status.sensor_state(M.MAV_SYS_STATUS_GEOFENCE) == "unhealthy"
+    if (fs is not None and fs.breached and fs.rx_mono_s >= since_s) or unhealthy:
+        what = "FENCE_STATUS breach" if fs is not None and fs.breached else "SYS_STATUS geofence unhealthy"
+        if fs is not None and fs.breached:
+            what += f" ({_BREACH_TYPES.get(fs.breach_type, str(fs.breach_type))}, breach {fs.breach_count})"
+        st = link.last_statustext(since_s=since_s)
+        return what + (f', "{st.text}"' if st is not None else "")
+    return None
 
 
 def _last_words(link: VehicleLink) -> str:

@@ -65,7 +65,9 @@ _COMMON = (
         "FENCE_TYPE", 7, True, 0, 15, doc="bit 0 max altitude, bit 1 circle about home, bit 2 uploaded items"
     ),
     ParamSpec("FENCE_RADIUS", 300.0, False, 30, 10000, doc="circular fence radius about home, m"),
-    ParamSpec("FENCE_ALT_MAX", 100.0, False, 10, 1000, doc="fence maximum altitude above home, m"),
+    ParamSpec(
+        "FENCE_ALT_MAX", 100.0, False, 0, 1000, doc="fence maximum altitude above home, m"
+    ),  # (10+ documented; kept)
     ParamSpec("FENCE_ACTION", 1, True, 0, 7, doc="breach action: 0 report, 1 RTL, 2 LAND, 4 BRAKE"),
     ParamSpec("FENCE_MARGIN", 2.0, False, 1, 10, doc="distance avoidance keeps from the fence, m"),
     ParamSpec(
@@ -110,6 +112,7 @@ ROVER_PARAMS = (
         "FS_ACTION", 2, True, 0, 6, doc="Rover failsafe action: 0 nothing, 1 RTL, 2 hold, 3/4 SmartRTL"
     ),
     ParamSpec("CRUISE_SPEED", 2.0, False, 0.1, 100, "max_speed_mps", 1.0, "speed, m/s"),
+    ParamSpec("WP_SPEED", 0.0, False, 0, 100, doc="waypoint speed, m/s (0: CRUISE_SPEED)"),
     ParamSpec("ATC_ACCEL_MAX", 1.0, False, 0.1, 10, "max_accel_mps2", 1.0, "acceleration, m/s/s"),
     ParamSpec(
         "ATC_STR_RAT_MAX", 120.0, False, 1, 1000, "max_yaw_rate_radps", math.pi / 180, "max turn rate, deg/s"

@@ -11,8 +11,7 @@ from __future__ import annotations
 import pytest
 
 from perimeter_mav.link import VehicleLink
-from perimeter_mav.link.missions import MissionError, MissionItem, download, fence_circle, same_items, upload
-from perimeter_mav.link.missions import clear as clear_fence
+from perimeter_mav.link.missions import MissionError, MissionItem, fence_circle, same_items
 from perimeter_mav.mavwire import mavlink2 as M
 
 pytestmark = pytest.mark.loopback
@@ -40,42 +39,42 @@ def link_to():
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_fence_round_trip_and_clear(start_sim, link_to, autopilot):
     link = link_to(start_sim("--speedup", "1", "--autopilot", autopilot))
-    assert download(link) == []
+    assert link.download_mission() == []
     fence = [fence_circle(*HOME, 45.0)]
-    upload(link, fence)
-    back = download(link)
+    link.upload_mission(fence)
+    back = link.download_mission()
     assert same_items(back, fence)
     # read back as the stack does: ArduPilot frame 0 and current 0; PX4 the _INT frame
     assert back[0].frame == (M.MAV_FRAME_GLOBAL if autopilot == "ardupilot" else M.MAV_FRAME_GLOBAL_INT)
     assert back[0].describe().startswith("FENCE_CIRCLE_INCLUSION r=45 m")
-    clear_fence(link)
-    assert download(link) == []
-    upload(link, fence)
-    upload(link, [])  # a count of 0 clears too
-    assert download(link) == []
+    link.clear_mission()
+    assert link.download_mission() == []
+    link.upload_mission(fence)
+    link.upload_mission([])  # a count of 0 clears too
+    assert link.download_mission() == []
 
 
 def test_refusals_name_the_stage_and_the_stacks_words(start_sim, link_to):
     link = link_to(start_sim("--speedup", "1", "--autopilot", "ardupilot"))
     with pytest.raises(MissionError, match="NO_SPACE") as exc:
-        upload(link, [fence_circle(*HOME, 45.0)] * 65)
+        link.upload_mission([fence_circle(*HOME, 45.0)] * 65)
     assert "Only 64 items are supported" in str(exc.value)
     with pytest.raises(MissionError, match="refused at item 0 with MAV_MISSION_ERROR"):
-        upload(link, [fence_circle(*HOME, 0.0)])
+        link.upload_mission([fence_circle(*HOME, 0.0)])
     texts = [st.text for st in link.statustexts]
     assert "Non-positive circle radius" in texts and "Fence validation failed" in texts
     bad_frame = MissionItem(M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, 45.0, frame=M.MAV_FRAME_LOCAL_NED)
     with pytest.raises(MissionError, match="UNSUPPORTED_FRAME"):
-        upload(link, [bad_frame])
-    assert download(link) == []  # nothing of it was kept
+        link.upload_mission([bad_frame])
+    assert link.download_mission() == []  # nothing of it was kept
 
 
 def test_px4_drops_a_fence_without_home_and_says_so(start_sim, link_to):
     link = link_to(start_sim("--speedup", "1", "--autopilot", "px4"))
     link.send_gcs_heartbeat()  # PX4 says its texts to ground stations only
     far = fence_circle(HOME[0] + 0.002, HOME[1], 45.0)  # 222 m north: home is outside
-    upload(link, [far])
-    assert same_items(download(link), [far])  # accepted and read back, yet not enforced
+    link.upload_mission([far])
+    assert same_items(link.download_mission(), [far])  # accepted and read back, yet not enforced
     link.wait_until(
         lambda: link.last_statustext(prefix="Geofence invalid"),
         3.0,
@@ -93,8 +92,8 @@ def test_fence_transaction_over_a_lossy_link(start_sim, link_to, fault_proxy):
     link = link_to(sp, proxy.url)
     fence = [fence_circle(*HOME, 45.0), fence_circle(HOME[0], HOME[1] + 0.0001, 30.0)]
     for _ in range(3):
-        upload(link, fence)
-        assert same_items(download(link), fence)
+        link.upload_mission(fence)
+        assert same_items(link.download_mission(), fence)
     assert proxy.stop()["up"]["dropped"] > 0
 
 

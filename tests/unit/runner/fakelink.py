@@ -25,6 +25,8 @@ import numpy as np
 from perimeter_mav.geo import GeoOrigin
 from perimeter_mav.link.clocksync import ClockSync
 from perimeter_mav.link.errors import CommandRefusedError, CommandTimeoutError, LinkLostError
+from perimeter_mav.link.missions import MissionItem
+from perimeter_mav.link.telemetry_state import GpsFix
 from perimeter_mav.link.vehicle_link import Heartbeat, LinkCounters, LocalState, StatusText, SysStatus
 from perimeter_mav.mavwire import MAV_CMD_LOCKSTEP_ADVANCE
 from perimeter_mav.mavwire import mavlink2 as M
@@ -88,8 +90,22 @@ class FakeLink:
             "WP_SPEED": 0.0,
             "FS_GCS_ENABLE": 0.0,
             "FS_ACTION": 2.0,
+            # the fence (ArduPilot's and PX4's names: the profile picks its own)
+            "FENCE_ENABLE": 0.0,
+            "FENCE_TYPE": 7.0,
+            "FENCE_ALT_MAX": 100.0,
+            "FENCE_ACTION": 1.0,
+            "FENCE_MARGIN": 2.0,
+            "GF_ACTION": 2.0,
+            "GF_MAX_VER_DIST": 0.0,
+            "MPC_XY_VEL_MAX": 12.0,
+            "MPC_Z_VEL_MAX_UP": 3.0,
+            "MPC_Z_VEL_MAX_DN": 1.5,
+            "RO_SPEED_LIM": 2.0,
+            "COM_OBL_RC_ACT": 0.0,
         }
         self.params.update(params or {})
+        self.fence_items: list[MissionItem] = []  # the mission protocol's fence, kept as uploaded
         self.param_writes: list[tuple[str, float]] = []
         self.mode = "STABILIZE" if kind == "copter" and autopilot == "ardupilot" else "MANUAL"
         self.armed_ = False
@@ -112,6 +128,11 @@ class FakeLink:
         self.link_timeout_s = 2.0
         self.on_statustext = None
         self.on_message = None
+        self.gps = GpsFix(3, 12, 0.8, 1.2, time.monotonic())
+        self.global_pos = home
+        self.fence_status = None
+        self.fence_breach_text: StatusText | None = None
+        self.estimator_flags: int | None = None
         self.keepalive = None
         self.taps: list[object] = []
         self.dedupe = False
@@ -195,12 +216,13 @@ class FakeLink:
 
     @property
     def ekf_flags(self) -> int:
-        return 0x3FF if self.ready else 0x1
+        return 0x33F if self.ready else 0x81  # (ArduPilot ready; attitude in constant-position mode)
 
     @property
     def sys_status(self) -> SysStatus:
         bit = M.MAV_SYS_STATUS_PREARM_CHECK
-        return SysStatus(bit, bit, bit if self.ready else 0)
+        volts = 16.2 if self.kind == "copter" else 12.4
+        return SysStatus(bit, bit, bit if self.ready else 0, volts, 90)
 
     @property
     def landed_state(self) -> int:
@@ -305,6 +327,21 @@ class FakeLink:
                 f"{self.name}: no PARAM_VALUE for {name} (does this autopilot have it?)"
             )
         return self.params[name]
+
+    def get_params(self, names, **_kw: object) -> dict[str, float | None]:
+        return {n: (None if n in self.faults.missing_params else self.params.get(n)) for n in names}
+
+    def download_mission(
+        self, mission_type: int = M.MAV_MISSION_TYPE_FENCE, **_kw: object
+    ) -> list[MissionItem]:
+        return list(self.fence_items)
+
+    def upload_mission(self, items, mission_type: int = M.MAV_MISSION_TYPE_FENCE, **_kw: object) -> None:
+        self.commands.append((self.t_ms, "fence"))
+        self.fence_items = list(items)
+
+    def clear_mission(self, mission_type: int = M.MAV_MISSION_TYPE_FENCE, **_kw: object) -> None:
+        self.fence_items = []
 
     def set_param(self, name: str, value: float, **_kw: object) -> float:
         if name in self.faults.missing_params:

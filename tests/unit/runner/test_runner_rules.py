@@ -8,6 +8,7 @@ the timeouts' words. tests/loopback flies the same rules end to end on perimeter
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -33,7 +34,13 @@ class Game:
 
 
 def play(
-    scenario=DEMO, *, defender_faults=None, intruder_faults=None, autopilot="ardupilot", intruder_home=None
+    scenario=DEMO,
+    *,
+    defender_faults=None,
+    intruder_faults=None,
+    autopilot="ardupilot",
+    intruder_home=None,
+    preflight=True,
 ):
     d_home, a_home = start_homes(scenario)
     a_home = intruder_home or a_home
@@ -41,7 +48,7 @@ def play(
     a = FakeLink("intruder", kind="rover", home=a_home, sysid=2, faults=intruder_faults, autopilot=autopilot)
     lines: list[str] = []
     try:
-        result = GameRunner(scenario, d, a, lockstep=True, log=lines.append).run()
+        result = GameRunner(scenario, d, a, lockstep=True, log=lines.append, preflight=preflight).run()
     finally:
         d.close()
         a.close()
@@ -122,8 +129,9 @@ def test_a_vehicle_that_disarms_mid_game_ends_it():
 def test_an_autopilot_that_never_gets_ready_times_out_with_its_reason():
     s = replace(DEMO, ready_timeout_s=3.0)
     g = play(s, defender_faults=Faults(ekf_never_ready=True))
-    assert g.result.terminal_event == "aborted"
+    assert g.result.terminal_event == "preflight_failed"  # (and the preflight's lines say what fails)
     assert g.result.error.startswith("not ready to arm after 3 s: defender: EKF has no absolute position yet")
+    assert any(t.startswith("preflight: defender   estimator         FAIL") for t in g.texts)
     assert any(t.startswith("defender: waiting for the autopilot to be ready") for t in g.texts)
     assert not any(t.startswith("intruder: waiting") for t in g.texts)
     assert g.defender.commands == [] or all(what != "arm" for _, what in g.defender.commands)
@@ -131,7 +139,8 @@ def test_an_autopilot_that_never_gets_ready_times_out_with_its_reason():
 
 def test_a_vehicle_that_cannot_reach_its_start_times_out_saying_where_it_is():
     s = replace(DEMO, start_timeout_s=20.0)
-    g = play(s, intruder_faults=Faults(stuck=True), intruder_home=start_homes(DEMO)[0])
+    # (its home at the centre, not at its start point: the preflight would refuse it)
+    g = play(s, intruder_faults=Faults(stuck=True), intruder_home=start_homes(DEMO)[0], preflight=False)
     assert g.result.terminal_event == "aborted"
     assert g.result.error.startswith("not at the start points within 20 s (defender [5.88, ")
     assert "intruder [0.0, 0.0, 0.0] -> [12.43, 15.67, 0.0]" in g.result.error
@@ -156,8 +165,62 @@ def test_carrot_mode_caps_the_speeds_for_the_game_and_restores_them():
     # everything put back, the last change first, and a parameter the autopilot lacks is skipped
     assert g.defender.params["WPNAV_SPEED"] == 1000.0 and g.defender.params["FS_GCS_ENABLE"] == 0.0
     assert g.intruder.params["CRUISE_SPEED"] == 2.0 and g.intruder.params["FS_GCS_ENABLE"] == 0.0
-    assert g.defender.param_writes[-1] == ("WPNAV_SPEED", 1000.0)
+    writes = g.defender.param_writes
+    assert writes.index(("WPNAV_SPEED", 1000.0)) < writes.index(("FENCE_TYPE", 7.0)) == len(writes) - 1
     assert "intruder: speed limited to 0.8 m/s for the game (CRUISE_SPEED=0.8)" in g.texts
+
+
+def test_the_fence_goes_on_both_autopilots_before_arming_and_comes_off_after():
+    g = play()
+    assert g.result.error is None and g.result.preflight is not None and g.result.preflight["ok"]
+    for link in (g.defender, g.intruder):
+        fence_at = next(t for t, what in link.commands if what == "fence")
+        assert fence_at <= min(t for t, what in link.commands if what == "arm")  # uploaded before arming
+        assert link.fence_items == []  # its own (none) back
+        assert link.params["FENCE_ENABLE"] == 0.0
+    assert ("FENCE_ENABLE", 1.0) in g.defender.param_writes and ("FENCE_TYPE", 5.0) in g.defender.param_writes
+    assert ("FENCE_TYPE", 4.0) in g.intruder.param_writes  # a rover: the items, no ceiling
+    assert "defender: fence restored: 0 items, read back equal" in g.texts
+    # the speed caps of every game: twice the players' speeds, only ever lowered, restored
+    assert ("WPNAV_SPEED", 160.0) in g.defender.param_writes and g.defender.params["WPNAV_SPEED"] == 1000.0
+    assert not any(name == "WPNAV_SPEED_DN" for name, _ in g.defender.param_writes)  # 150 is below 160
+
+
+def test_a_fence_breach_the_autopilot_reports_ends_the_game_and_leaves_it_to_the_autopilot():
+    from perimeter_mav.link.vehicle_link import StatusText
+
+    class Breaching(FakeLink):
+        game_on = 0  # sim time (ms) of the first setpoint after its climb: the game has begun
+
+        def _substep(self, dt_ms: int) -> None:
+            if not self.game_on and len(self.setpoints) > 200:
+                self.game_on = self.t_ms
+            super()._substep(dt_ms)
+            if (
+                self.fence_breach_text is None
+                and self.mode == "GUIDED"
+                and self.game_on
+                and self.t_ms > self.game_on + 2000
+            ):
+                self.fence_breach_text = StatusText(5, "Polygon fence breached", time.monotonic())
+                self.say("Polygon fence breached", 5)
+                self.mode = "LAND"
+
+    d_home, a_home = start_homes(DEMO)
+    d = Breaching("defender", kind="copter", home=d_home, sysid=1)
+    a = FakeLink("intruder", kind="rover", home=a_home, sysid=2)
+    try:
+        result = GameRunner(
+            replace(DEMO, max_game_time_s=300.0), d, a, lockstep=True, log=lambda _m: None
+        ).run()
+    finally:
+        d.close()
+        a.close()
+    texts = [e.text for e in result.events]
+    assert result.terminal_event == "fence_breached" and '"Polygon fence breached"' in result.error
+    assert "intruder: holding in HOLD" in texts and not any(t.startswith("defender: holding") for t in texts)
+    assert d.mode == "LAND" and d.fence_items  # left to its autopilot: the game's fence stays on it
+    assert a.fence_items == [] and a.params["FENCE_ENABLE"] == 0.0
 
 
 def test_the_fence_names_the_player_and_the_limits():
