@@ -286,6 +286,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             extra_sim_args=(f"--wind={args.wind}",) if args.wind else (),
             tlog=args.tlog,
             gcs=args.gcs,
+            on_abort=args.on_abort,
         ),
     )
     if args.rrd:
@@ -353,7 +354,7 @@ def _demo_team(args: argparse.Namespace, ts: TeamScenario) -> int:
             print(f"{ts.name}: {n} v {m} on {args.sitl} SITL from {sitl_dir}, x{speedup:g}")
             result = run_team_sitl_game(
                 ts, autopilot=args.sitl, sitl_dir=sitl_dir, speedup=speedup, team_recorder=rec,
-                log=_log(args), warn=_warn(args), tlog=args.tlog, gcs=args.gcs,
+                log=_log(args), warn=_warn(args), tlog=args.tlog, gcs=args.gcs, on_abort=args.on_abort,
             )  # fmt: skip
         else:
             lockstep, speedup = _clock_args(args)
@@ -362,6 +363,7 @@ def _demo_team(args: argparse.Namespace, ts: TeamScenario) -> int:
                 ts, lockstep=lockstep, speedup=speedup, autopilot=args.autopilot, team_recorder=rec,
                 log=_log(args), warn=_warn(args), defender_args=(f"--fdm={args.fdm}",),
                 extra_sim_args=(f"--wind={args.wind}",) if args.wind else (), tlog=args.tlog, gcs=args.gcs,
+                on_abort=args.on_abort,
             )  # fmt: skip
     finally:
         rec.close()
@@ -471,6 +473,7 @@ def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
             gcs=args.gcs,
             physics=physics,
             airframes=airframes,
+            on_abort=args.on_abort,
         ),
     )
     if args.rrd:
@@ -478,7 +481,7 @@ def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
     return _finish(args, result)
 
 
-def _play_urls(args: argparse.Namespace, ts: TeamScenario) -> dict[str, str]:
+def _play_urls(args: argparse.Namespace, ts: TeamScenario, command: str = "play") -> dict[str, str]:
     """Every player's vehicle URL from ``--vehicle NAME=URL`` (and ``--defender`` / ``--intruder``)."""
     urls: dict[str, str] = {}
     names = [p.name for p in ts.players]
@@ -486,28 +489,27 @@ def _play_urls(args: argparse.Namespace, ts: TeamScenario) -> dict[str, str]:
         name, eq, url = item.partition("=")
         if not eq or not url:
             raise CliError(
-                f"perimeter-mav play: --vehicle {item!r}: accepted NAME=URL, e.g. d1=udpout:127.0.0.1:14560"
+                f"perimeter-mav {command}: --vehicle {item!r}: accepted NAME=URL, e.g. d1=udpout:127.0.0.1:14560"
             )
         if name not in names:
             raise CliError(
-                f"perimeter-mav play: --vehicle {item!r}: no player {name!r}; the scenario's: {', '.join(names)}"
+                f"perimeter-mav {command}: --vehicle {item!r}: no player {name!r}; the scenario's: {', '.join(names)}"
             )
         if name in urls:
-            raise CliError(f"perimeter-mav play: --vehicle {name}= given twice")
+            raise CliError(f"perimeter-mav {command}: --vehicle {name}= given twice")
         parse_endpoint(url)
         urls[name] = url
     for role, url in (("defender", args.defender), ("intruder", args.intruder)):
         if url is not None:
             if role not in names:
                 raise CliError(
-                    f"perimeter-mav play: --{role} is for one-vs-one scenarios; give --vehicle NAME=URL for each player"
+                    f"perimeter-mav {command}: --{role} is for one-vs-one scenarios; give --vehicle NAME=URL for each player"
                 )
             urls.setdefault(role, url)
     missing = [n for n in names if n not in urls]
     if missing:
-        raise CliError(
-            f"perimeter-mav play: no vehicle for {', '.join(missing)}: give --vehicle NAME=URL for each player"
-        )
+        how = "--defender / --intruder URL" if ts.one_vs_one else "--vehicle NAME=URL for each player"
+        raise CliError(f"perimeter-mav {command}: no vehicle for {', '.join(missing)}: give {how}")
     return urls
 
 
@@ -558,6 +560,8 @@ def _cmd_play(args: argparse.Namespace) -> int:
             warn=_warn(args),
             tlog=args.tlog,
             gcs=args.gcs,
+            preflight=not args.skip_preflight,
+            on_abort=args.on_abort,
         ),
     )
     if args.rrd:
@@ -588,11 +592,39 @@ def _play_team(args: argparse.Namespace, ts: TeamScenario, urls: dict[str, str])
     try:
         result = play_team_on_links(
             ts, urls, lockstep=args.lockstep, team_recorder=rec, log=_log(args), warn=_warn(args), center=center,
-            signing_key=args.signing_key, tlog=args.tlog, gcs=args.gcs,
+            signing_key=args.signing_key, tlog=args.tlog, gcs=args.gcs, preflight=not args.skip_preflight,
+            on_abort=args.on_abort,
         )  # fmt: skip
     finally:
         rec.close()
     return _finish_team(args, result)
+
+
+def _cmd_preflight(args: argparse.Namespace) -> int:
+    """``perimeter-mav preflight SCENARIO.toml --defender URL --intruder URL``: every check, nothing armed."""
+    from perimeter_mav.runner.demo import write_json
+    from perimeter_mav.runner.preflight import preflight_on_links
+    from perimeter_mav.team_scenario import load_team_scenario
+
+    ts = load_team_scenario(args.scenario)
+    urls = _play_urls(args, ts, "preflight")
+    center = _parse_center(args.center, "preflight")
+    report = preflight_on_links(
+        ts, urls, center=center, lockstep=args.lockstep, signing_key=args.signing_key,
+        log=_log(args), warn=_warn(args),
+    )  # fmt: skip
+    for line in report.lines():
+        print(line)
+    if args.json:
+        doc = {"scenario": ts.name, "vehicles": urls, **report.to_json()}
+        try:
+            write_json(args.json, doc)
+        except OSError as exc:
+            raise CliError(
+                f"perimeter-mav preflight: --json {args.json}: cannot write ({exc.strerror or exc})"
+            ) from None
+        print(f"report written to {args.json}")
+    return 0 if report.ok else 1
 
 
 def _identify_vehicle(args: argparse.Namespace) -> tuple[str, bool, list[object], str]:
@@ -790,6 +822,43 @@ def _add_team_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
     team.add_argument("--policy", metavar="NAME", help="the assignment policy instead of the scenario's")
     _rerun_flags(team)
     team.set_defaults(func=_cmd_team)
+
+
+def _abort_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--on-abort",
+        choices=["hold", "land", "rtl"],
+        default="hold",
+        help="what Ctrl-C / SIGTERM does to every vehicle (default hold); a second Ctrl-C within 3 s lands all",
+    )
+
+
+def _add_preflight_parser(sub: argparse._SubParsersAction[_Parser]) -> None:
+    pre = sub.add_parser(
+        "preflight",
+        help="check every vehicle against the game before a flight (GPS, EKF, battery, home, fence, failsafes)",
+        description="Connect to the vehicles of a scenario and check each against the game: GPS fix, satellites "
+        "and HDOP, the EKF's flags, the battery for the game's duration, home, the fence around the hemisphere, "
+        "the parameters the game will change, the failsafes, the autopilot's own pre-arm verdict. Nothing is "
+        "armed or changed. Exit 1 on a failed check (docs/flight-test.md).",
+        allow_abbrev=False,
+    )
+    pre.add_argument("scenario", metavar="SCENARIO.toml", help="the scenario (one-vs-one or team)")
+    pre.add_argument("--defender", metavar="URL", help="the (first) defender's vehicle")
+    pre.add_argument("--intruder", metavar="URL", help="the (first) intruder's vehicle")
+    pre.add_argument(
+        "--vehicle",
+        metavar="NAME=URL",
+        action="append",
+        default=[],
+        help="a team scenario's player's vehicle",
+    )
+    pre.add_argument("--center", metavar="LAT,LON,ALT_M", help="hemisphere centre (default: the scenario's)")
+    pre.add_argument("--json", metavar="PATH", help="write the report here")
+    pre.add_argument("--lockstep", action="store_true", help="perimeter-sim vehicles started with --lockstep")
+    pre.add_argument("--signing-key", metavar="KEY", help="MAVLink 2 signing key")
+    pre.add_argument("--quiet", action="store_true", help="only the checks")
+    pre.set_defaults(func=_cmd_preflight)
 
 
 def _link_flags(p: argparse.ArgumentParser) -> None:
@@ -1058,7 +1127,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _physics_flags(demo, fdm_wind=False, seed=False)
     demo.add_argument("--quiet", action="store_true", help="only the outcome")
+    _abort_flag(demo)
     demo.set_defaults(func=_cmd_demo)
+
+    _add_preflight_parser(sub)
 
     play = sub.add_parser(
         "play",
@@ -1087,6 +1159,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--signing-key", metavar="KEY", help="MAVLink 2 signing key (64 hex chars or passphrase)"
     )
     play.add_argument("--dry-run", action="store_true", help="print the plan; arm nothing")
+    play.add_argument(
+        "--skip-preflight",
+        action="store_true",
+        help="arm without the preflight (docs/flight-test.md); logged as a warning",
+    )
+    _abort_flag(play)
     play.add_argument("--quiet", action="store_true", help="only the outcome")
     play.set_defaults(func=_cmd_play)
 

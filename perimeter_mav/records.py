@@ -129,6 +129,10 @@ class LinkSummary:
     tx_messages: int = 0
     timesync_rtt_ms: float | None = None
     clock_rate: float | None = None
+    tx_bytes: int = 0  # every byte sent, the whole run
+    rx_bytes: int = 0  # every byte received, the whole run
+    tx_Bps: float | None = None  # bytes per second sent during the game (its wall time)
+    rx_Bps: float | None = None  # bytes per second received during the game
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,7 +146,7 @@ class BaseRecord:
 
 FIRST_ORDER_KEYS = ("winner", "terminal_event", "t_final_s", "l_d_over_R", "l_s_over_R")
 #: where a team game ran (TeamResult.where; a replay: where it was read from): the keys its result JSON may carry
-WHERE_KEYS = ("urls", "autopilot", "vehicles", "tlog", "gcs", "replay")
+WHERE_KEYS = ("urls", "autopilot", "vehicles", "tlog", "gcs", "replay", "preflight")
 #: the team record's keys a one-vs-one result carries beside its own (docs/teams.md, "Result JSON")
 TEAM_KEYS = (
     "policy",
@@ -189,6 +193,8 @@ class GameResult:
     replay: dict[str, Any] | None = None
     # the game as a team game of one defender and one intruder (a game on vehicles): its record
     team: TeamResult | None = None
+    # the preflight before arming (perimeter_mav.runner.preflight): {"ok": ..., "checks": [...]}
+    preflight: dict[str, Any] | None = None
 
     @property
     def finished(self) -> bool:
@@ -238,6 +244,7 @@ class GameResult:
             "tlog",
             "gcs",
             "replay",
+            "preflight",
         ):
             v = getattr(self, key)
             if v is not None:
@@ -293,6 +300,7 @@ class GameResult:
             sim_args=data.get("sim_args"),
             tlog=data.get("tlog"),
             gcs=data.get("gcs"),
+            preflight=data.get("preflight"),
             replay=data.get("replay"),
             team=_team_of(data),
         )

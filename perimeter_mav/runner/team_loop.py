@@ -5,7 +5,7 @@ bit for bit as the paper's game. Each tick (:meth:`TeamGameLoop.play`):
 
 1. one loop period passes (lockstep: until every position stamped at its end is in); a vehicle that is
    lost, disarms or is taken over meanwhile leaves the game (:meth:`_lose`: its intruders are re-assigned,
-   the event log says so), or ends it when the scenario says ``on_vehicle_lost = "abort"``;
+   the event log says so), or ends it when the scenario says ``on_vehicle_lost = "abort"`` (a fence breach the autopilot reports always ends it);
 2. every vehicle's state in the game frame; the judge (:class:`~perimeter_mav.runner.team_judge.TeamJudge`)
    says which intruders were captured or breached, and which defenders reached the base;
 3. the assignment (:mod:`perimeter_mav.game.assignment`, the scenario's policy) over the pairs' payoffs:
@@ -37,7 +37,7 @@ from perimeter_mav.runner.assignment_view import AssignmentView, switch_text
 from perimeter_mav.runner.separation import SeparationRule, deconflict, pair_distances
 from perimeter_mav.runner.session import VehicleSession
 from perimeter_mav.runner.stats import LoopStats
-from perimeter_mav.runner.supervision import SupervisionError
+from perimeter_mav.runner.supervision import FENCE_BREACHED, SupervisionError
 from perimeter_mav.runner.team_judge import IntruderOut, TeamJudge
 from perimeter_mav.runner.ticker import EventLog, Ticker
 from perimeter_mav.strategy import Command, GameParams, Observation, Strategy, make_strategy
@@ -188,8 +188,7 @@ class TeamGameLoop:
         self.events("game start")
         t0 = self._t0 = ticker.sim_time_s  # the game clock starts here, on the vehicles' time
         self._scene()
-        stats.wall_start_s = time.monotonic()
-        stats.cpu_start_s = time.process_time()
+        stats.start([p.session.link for p in self.defenders + self.intruders])
         while True:
             self._step()
             t = ticker.sim_time_s - t0
@@ -240,7 +239,9 @@ class TeamGameLoop:
     def _lose_or_raise(self, exc: SupervisionError | LinkError) -> None:
         name = exc.role if isinstance(exc, SupervisionError) else exc.vehicle
         player = next((p for p in self.defenders + self.intruders if p.name == name and p.in_game), None)
-        if player is None or self.on_vehicle_lost == "abort" or self.duel:
+        # a fence breach the autopilot reports is a safety event: the whole game ends (every other vehicle held)
+        breach = isinstance(exc, SupervisionError) and exc.event == FENCE_BREACHED
+        if player is None or self.on_vehicle_lost == "abort" or self.duel or breach:
             raise exc
         self._lose(player, exc)
 

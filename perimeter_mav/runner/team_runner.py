@@ -13,9 +13,15 @@ one defender against one intruder is the special case it plays as the paper's ga
   intruders side by side) and flown to its start point; the game starts when every one is there;
 - :class:`~perimeter_mav.runner.team_loop.TeamGameLoop`: the loop.
 
+Before arming: the preflight (:mod:`~perimeter_mav.runner.preflight`; a failed check ends the run with
+``preflight_failed``, nothing armed) and the game's fence on every autopilot
+(:meth:`~perimeter_mav.runner.session.VehicleSession.install_fence`). Ctrl-C / SIGTERM: every vehicle takes
+the ``on_abort`` action; a second Ctrl-C within 3 s lands them all at once (:mod:`~perimeter_mav.runner.abort`).
+
 Supervision for a team: a vehicle that is lost, disarms or is taken over leaves the game (its pairs are
 re-assigned, the event log says so) unless the scenario says ``[team] on_vehicle_lost = "abort"``; in a
-one-vs-one game it ends the game, as it always did. At the end every vehicle still in the runner's hands is
+one-vs-one game it ends the game, as it always did. A fence breach the autopilot reports ends the game
+(``fence_breached``): that vehicle is left to its autopilot's fence action, every other one held. At the end every vehicle still in the runner's hands is
 held, the parameters changed for the game are restored, and the result is written whatever happened.
 """
 
@@ -36,13 +42,16 @@ from perimeter_mav.link.errors import LinkError, LinkLostError
 from perimeter_mav.link.frames import GameFrameMap
 from perimeter_mav.link.vehicle_link import VehicleLink
 from perimeter_mav.records import TeamResult
+from perimeter_mav.runner.abort import AbortAction, AbortSignals, LandAllNow, land_all_now, stop_all
 from perimeter_mav.runner.actuation import Actuator, Fence, FenceError, OnHemisphere, OnLevel
+from perimeter_mav.runner.autopilot_fence import SPEED_CAP_FACTOR, AutopilotFence
 from perimeter_mav.runner.mux import Attachment
+from perimeter_mav.runner.preflight import PreflightError, PreflightReport, plans_for, run_preflight
 from perimeter_mav.runner.separation import SeparationRule
-from perimeter_mav.runner.session import SessionError, VehicleSession, hold_all, wait_ready
+from perimeter_mav.runner.session import SessionError, VehicleSession, wait_ready
 from perimeter_mav.runner.start import StartPlan, prepare_in_waves, transit
 from perimeter_mav.runner.stats import LoopStats, link_summary
-from perimeter_mav.runner.supervision import SupervisionError
+from perimeter_mav.runner.supervision import FENCE_BREACHED, SupervisionError
 from perimeter_mav.runner.team_loop import TeamGameLoop, TeamOutcome, TeamPlayer
 from perimeter_mav.runner.team_results import last_positions, team_result
 from perimeter_mav.runner.ticker import EventLog, Ticker
@@ -88,13 +97,17 @@ class TeamRunner:
         separation: SeparationRule | None = None,
         on_vehicle_lost: str | None = None,
         timebase: TimebaseFactory | None = None,
+        preflight: bool = True,
+        on_abort: AbortAction = "hold",
     ) -> None:
         """Set up every player; nothing is sent before :meth:`run`.
 
         ``links``: every player's vehicle link by the player's name. ``recorder``: the one-vs-one view (a
         1 v 1 game's ticks); ``team_recorder``: the team view (every game's ticks). ``log`` / ``warn``: the
         event log's lines (``warn`` gets warnings and worse). ``timebase`` (optional) makes the run's
-        timebase (real firmware on perimeter-sim's physics: ``FirmwareLockstepTimebase``).
+        timebase (real firmware on perimeter-sim's physics: ``FirmwareLockstepTimebase``). ``preflight``:
+        run the preflight before arming (False: skipped, and logged); ``on_abort``: what Ctrl-C / SIGTERM
+        does to the vehicles.
         """
         missing = [p.name for p in ts.players if p.name not in links]
         if missing:
@@ -125,6 +138,11 @@ class TeamRunner:
         ]
         self.players = self.defenders + self.intruders
         self.sessions = [p.session for p in self.players]
+        self.autopilot_fence = AutopilotFence(self.center, s.fence_radius, s.fence_altitude, s.fence_action)
+        self.run_preflight = preflight
+        self.preflight: PreflightReport | None = None
+        self.on_abort: AbortAction = on_abort
+        self.signals = AbortSignals(log=warn or log)
         self.stats = LoopStats()
         self.loop = TeamGameLoop(
             ts,
@@ -179,12 +197,18 @@ class TeamRunner:
     def bring_to_start(self) -> None:
         """Ready, mapped to the game frame, armed, airborne (air vehicles), all still at their start points."""
         s = self.ts.base
-        wait_ready(self.ticker, self.events, self.sessions, s.ready_timeout_s)
+        try:
+            wait_ready(self.ticker, self.events, self.sessions, s.ready_timeout_s)
+        except SessionError as exc:
+            if self.run_preflight:
+                self.preflight_checks(not_ready=str(exc))  # what fails, in the preflight's lines
+            raise
         for session in self.sessions:
             session.frame = GameFrameMap(self.center, session.link.geo_origin())
             session.event(
                 f"ready; local origin at {np.round(session.frame.b, 3).tolist()} m in the game frame"
             )
+        self.before_arming()
         approach = self._approach_points()
         defenders = [
             StartPlan(p.actuator, np.array(p.spec.start_g_m), takeoff_altitude_m=s.takeoff_altitude_m)
@@ -208,6 +232,32 @@ class TeamRunner:
             tolerance_m=s.start_tolerance_m,
             timeout_s=s.start_timeout_s,
         )
+
+    def before_arming(self) -> None:
+        """The preflight (unless skipped: logged), then the game's fence on every autopilot."""
+        if self.run_preflight:
+            self.preflight_checks()
+        else:
+            self.events("preflight skipped (--skip-preflight): arming without it", "warning")
+        for session in self.sessions:
+            session.install_fence(self.autopilot_fence)
+
+    def preflight_checks(self, *, not_ready: str | None = None) -> None:
+        """The preflight, every line in the event log; :class:`PreflightError` if a check failed.
+
+        With ``not_ready`` (the vehicles never became ready to arm) it fails whatever the checks say; they
+        say what fails.
+        """
+        plans, run = plans_for(self.ts, {s.name: s for s in self.sessions}, self.autopilot_fence)
+        report = self.preflight = run_preflight(self.ticker, plans, run)
+        for check in report.checks:
+            self.events(f"preflight: {check.line()}", "warning" if check.status == "fail" else "info")
+        self.events(report.lines()[-1], "info" if report.ok else "error")
+        if not report.ok or not_ready:
+            fails = "; ".join(f"{c.vehicle} {c.name}: {c.value} ({c.limit})" for c in report.failures)
+            raise PreflightError(
+                ", ".join(w for w in (not_ready, f"preflight failed, nothing armed: {fails}") if w)
+            )
 
     def _intruder_start(self, p: TeamPlayer) -> FloatArray:
         a0 = np.array(p.spec.start_g_m, dtype=float)
@@ -244,12 +294,27 @@ class TeamRunner:
         return out
 
     def apply_speed_limits(self) -> None:
-        """Carrot mode: cap each vehicle at its player's speed, remembering the old values."""
+        """Cap each vehicle's speed parameters for the game, remembering the old values.
+
+        Carrot mode with ``limit_speed``: at its player's speed (the carrot is flown at the autopilot's
+        speed). Otherwise lowered to SPEED_CAP_FACTOR times it where they are higher: what someone else's
+        setpoint can make it fly, and so how far past the fence it goes before the autopilot's action.
+        """
+        s = self.ts.base
+        exact = s.command_mode == "carrot" and s.limit_speed
         for p in self.players:
             speed = p.spec.speed_mps
-            p.session.set_for_run(
-                p.session.profile.speed_limits(speed), f"speed limited to {speed:g} m/s for the game"
-            )
+            if exact:
+                p.session.set_for_run(
+                    p.session.profile.speed_limits(speed), f"speed limited to {speed:g} m/s for the game"
+                )
+            else:
+                cap = SPEED_CAP_FACTOR * speed
+                p.session.set_for_run(
+                    p.session.profile.speed_limits(cap),
+                    f"speed capped at {cap:g} m/s for the game",
+                    only_lower=True,
+                )
 
     def apply_gcs_failsafe(self) -> None:
         """Arm each autopilot's own link-loss failsafe for the game (``[control] gcs_failsafe``)."""
@@ -277,8 +342,9 @@ class TeamRunner:
             loop=self.stats.summary(),
             t_game_s=self.stats.t_game_s,
             events=self.events.events,
-            links={s.name: link_summary(s.link) for s in self.sessions},
+            links={s.name: link_summary(s.link, self.stats) for s in self.sessions},
             last=last_positions(self.players),
+            where={} if self.preflight is None else {"preflight": self.preflight.to_json()},
         )
 
     def run(self) -> tuple[TeamOutcome | None, tuple[str, str] | None]:
@@ -289,29 +355,41 @@ class TeamRunner:
         """
         outcome: TeamOutcome | None = None
         failure: tuple[str, str] | None = None
-        hold = list(self.sessions)
+        stop = list(self.sessions)
+        action: AbortAction = "hold"
         warm_up()  # compile / load the solver kernels now: never inside the start procedure or the game
         self.loop.warm_up()
-        try:
-            self.connect()
-            self.stats.connected_wall_s = time.monotonic()
-            self.bring_to_start()
-            if self.ts.base.command_mode == "carrot" and self.ts.base.limit_speed:
+        with self.signals:
+            try:
+                self.connect()
+                self.stats.connected_wall_s = time.monotonic()
+                self.bring_to_start()
                 self.apply_speed_limits()
-            self.apply_gcs_failsafe()
-            outcome = self.loop.play()
-        except KeyboardInterrupt:
-            failure = ("interrupted", f"interrupted (Ctrl-C): {self._all()} put into hold")
-        except SupervisionError as exc:
-            # the vehicle that misbehaved is left alone (a pilot may have it); the others hold
-            failure = (exc.event, str(exc))
-            hold = [session for session in self.sessions if session.name != exc.role]
-            self.events(str(exc), "error")
-        except (LinkError, FenceError, SessionError) as exc:
-            failure = ("link_lost" if isinstance(exc, LinkLostError) else "aborted", str(exc))
-            self.events(str(exc), "error")
-        finally:
-            self._wind_down([s for s in hold if self._in_hand(s)])
+                self.apply_gcs_failsafe()
+                outcome = self.loop.play()
+            except KeyboardInterrupt:
+                action = self.on_abort
+                sig = self.signals.signal_name
+                why = "Ctrl-C" if sig in (None, "SIGINT") else sig
+                held = "put into hold" if action == "hold" else f"to {action}"
+                failure = ("interrupted", f"interrupted ({why}): {self._all()} {held}")
+                self.events(failure[1], "warning")
+            except SupervisionError as exc:
+                # the vehicle that misbehaved is left alone (a pilot or its own fence action has it); the
+                # others hold
+                failure = (exc.event, str(exc))
+                stop = [session for session in self.sessions if session.name != exc.role]
+                if exc.event == FENCE_BREACHED:
+                    next(s for s in self.sessions if s.name == exc.role).leave_alone()
+                self.events(str(exc), "error")
+            except PreflightError as exc:
+                failure = ("preflight_failed", str(exc))
+                self.events(str(exc), "error")
+            except (LinkError, FenceError, SessionError) as exc:
+                failure = ("link_lost" if isinstance(exc, LinkLostError) else "aborted", str(exc))
+                self.events(str(exc), "error")
+            finally:
+                self._wind_down([s for s in stop if self._in_hand(s)], action)
         return outcome, failure
 
     def _all(self) -> str:
@@ -321,13 +399,22 @@ class TeamRunner:
         """Still the runner's to hold: not a vehicle that left the game (lost, or a pilot has it)."""
         return all(p.lost is None for p in self.players if p.session is session)
 
-    def _wind_down(self, hold: list[VehicleSession]) -> None:
-        """Hold, restore the parameters, flush the attachments (Ctrl-C here is ignored: it must finish)."""
+    def _wind_down(self, stop: list[VehicleSession], action: AbortAction) -> None:
+        """Stop the vehicles (hold, or the abort action), restore their parameters and fences, flush.
+
+        A second Ctrl-C within 3 s lands every vehicle at once instead (:mod:`~perimeter_mav.runner.abort`).
+        """
         if not self.stats.wall_end_s:
             self.stats.wall_end_s = time.monotonic()
+        self.signals.begin()
         with contextlib.suppress(KeyboardInterrupt):
-            hold_all(self.ticker, hold)
-            for session in self.sessions:
-                session.restore_params()
+            try:
+                stop_all(self.ticker, stop, action)
+                for session in self.sessions:
+                    session.restore_params()
+                    session.restore_fence()
+            except LandAllNow:
+                self.events("second Ctrl-C: landing every vehicle at once", "warning")
+                land_all_now(self.ticker, [s for s in self.sessions if not s.left_alone and self._in_hand(s)])
             self.ticker.mux.flush_attachments()
         self.stats.lockstep_repeats = self.ticker.timebase.repeats
