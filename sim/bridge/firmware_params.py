@@ -73,9 +73,13 @@ def read_px4_airframe(path: str | Path) -> dict[str, float]:
     return out
 
 
+#: each stack's parameter-file reader
+READERS = {"ardupilot": read_ardupilot_parm, "px4": read_px4_airframe}
+
+
 def read_params(paths: Iterable[str | Path], *, flavour: str) -> dict[str, float]:
     """Every file of ``paths`` in order (a later one overrides), as ``flavour`` ("ardupilot" | "px4") reads them."""
-    reader = read_ardupilot_parm if flavour == "ardupilot" else read_px4_airframe
+    reader = READERS[flavour]
     out: dict[str, float] = {}
     for path in paths:
         out.update(reader(path))
