@@ -15,6 +15,13 @@ defenders' commanded velocities every tick before they go out (:func:`deconflict
   nose to nose: both veer right, go round each other and carry on (the way ships keep right); a defender
   on the floor above the base (a team game's, :class:`~perimeter_mav.runner.actuation.OnHemisphere`)
   cannot go lower, so it yields along the base;
+- a defender that is capturing goes first (:func:`capturing`: low above the base, at most twice the base
+  tolerance in a team game, against an intruder it can capture): it keeps its command and the other of
+  the pair takes the whole excess off its own (slowing and sidestepping twice as much). A capture is
+  decided on the base, and a defender that yields there gives up the capture it had in hand, while the
+  one above is still a descent away from any capture of its own. When both of a pair are capturing (or neither) they share as above;
+  when the one that must give way cannot (its tangent directions hold less than ``MIN_YIELD_GAIN`` of
+  ``e``: on the floor right below the other) they share too;
 - pairs farther apart than ``d_min + 2 v_max horizon_s`` cannot close the gap within the horizon and are
   skipped; the pairs are visited in a fixed order, ``passes`` times over, so the result is deterministic.
 
@@ -27,6 +34,7 @@ almost always, and costs the pair only the time it yields.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +43,9 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 FLOOR_BAND_M = 0.05  # a defender this close above the floor is on it (it yields along the base)
+#: the one of a pair without priority gives up the whole excess only if its tangent directions hold at
+#: least this much of the unit line between them (its gain, ``t . e``); otherwise the pair shares
+MIN_YIELD_GAIN = 0.25
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,6 +102,37 @@ def _right_of(heading: FloatArray, pos: FloatArray, on_floor: bool) -> FloatArra
     return np.array([hy * uz - hz * uy, hz * ux - hx * uz, hx * uy - hy * ux])
 
 
+def _first(first: Sequence[bool] | None, i: int, j: int, gain_i: float, gain_j: float) -> int | None:
+    """The one of the pair ``i, j`` that keeps its command, or None: they share (module docstring).
+
+    Only one of them may be first, and the other must be able to give up the whole excess: its tangent
+    directions must hold a fair part of the line between them (``MIN_YIELD_GAIN``).
+    """
+    if first is None or first[i] == first[j]:
+        return None
+    if first[i]:
+        return i if gain_j >= MIN_YIELD_GAIN else None
+    return j if gain_i >= MIN_YIELD_GAIN else None
+
+
+def capturing(
+    pos_g_m: FloatArray,
+    target: Sequence[int | None],
+    *,
+    low_m: float,
+    can_capture: NDArray[np.bool_] | None = None,
+) -> list[bool]:
+    """Which defenders go first in :func:`deconflict` (module docstring).
+
+    A defender at most ``low_m`` above the ground against an intruder it can capture (``target[i]`` not
+    None, and ``can_capture[i, target[i]]`` if given).
+    """
+    return [
+        k is not None and float(p[2]) <= low_m and (can_capture is None or bool(can_capture[i, k]))
+        for i, (p, k) in enumerate(zip(pos_g_m, target, strict=True))
+    ]
+
+
 def pair_distances(pos_g_m: FloatArray) -> FloatArray:
     """(N, N) distances between every two of the positions (m)."""
     diff = pos_g_m[:, None, :] - pos_g_m[None, :, :]
@@ -105,13 +147,14 @@ def deconflict(
     *,
     floor_m: float | None = None,
     distances_m: FloatArray | None = None,
+    first: Sequence[bool] | None = None,
 ) -> tuple[FloatArray, list[tuple[int, int]]]:
     """The defenders' velocities with the rule applied, and the pairs it acted on (module docstring).
 
     ``pos_g_m``, ``vel_g_mps``: (N, 3) in the game frame. ``floor_m``: the defenders fly no lower (a team
     game's floor); one there moves only along the base, so it yields along the base. ``distances_m``: the
-    positions' :func:`pair_distances`, if the caller has them. Returns new arrays; the inputs are not
-    changed.
+    positions' :func:`pair_distances`, if the caller has them. ``first``: per defender, whether it goes first
+    (:func:`capturing`); None: every pair shares. Returns new arrays; the inputs are not changed.
     """
     n = len(pos_g_m)
     vel = np.array(vel_g_mps, dtype=float, copy=True)
@@ -134,9 +177,15 @@ def deconflict(
         d = float(dist[i, j])
         e = (pos_g_m[j] - pos_g_m[i]) / d
         ti, tj = _tangent(e, pos_g_m[i], low[i]), _tangent(e, pos_g_m[j], low[j])
-        gain = float(ti.dot(e)) + float(tj.dot(e))  # each gives up half, along its own tangent plane
+        gain_i, gain_j = float(ti.dot(e)), float(tj.dot(e))  # how much of e each can give up
+        side_i, side_j = _right_of(ti, pos_g_m[i], low[i]) - ti, tj + _right_of(-tj, pos_g_m[j], low[j])
+        keeps = _first(first, i, j, gain_i, gain_j)
+        if keeps == i:  # i keeps its command, j gives up the whole excess
+            gain_i, side_i = 0.0, np.zeros(3)
+        elif keeps == j:
+            gain_j, side_j = 0.0, np.zeros(3)
+        gain = gain_i + gain_j  # sharing: each gives up half, along its own tangent plane
         if gain > 1e-9:
-            side_i, side_j = _right_of(ti, pos_g_m[i], low[i]) - ti, tj + _right_of(-tj, pos_g_m[j], low[j])
             pairs.append((i, j, e, (d - rule.keep_m) / rule.horizon_s, gain, side_i, side_j))
     for _ in range(rule.passes):
         changed = False

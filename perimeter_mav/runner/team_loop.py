@@ -34,7 +34,7 @@ from perimeter_mav.link.errors import LinkError
 from perimeter_mav.records import SwitchRecord, TeamTickRecord, TerminalRecord, TickRecord, winner_of
 from perimeter_mav.runner.actuation import Actuator, OnHemisphere
 from perimeter_mav.runner.assignment_view import AssignmentView, switch_text
-from perimeter_mav.runner.separation import SeparationRule, deconflict, pair_distances
+from perimeter_mav.runner.separation import SeparationRule, capturing, deconflict, pair_distances
 from perimeter_mav.runner.session import VehicleSession
 from perimeter_mav.runner.stats import LoopStats
 from perimeter_mav.runner.supervision import FENCE_BREACHED, SupervisionError
@@ -46,6 +46,9 @@ from perimeter_mav.telemetry.base import Recorder, TeamRecorderProtocol
 
 FloatArray = NDArray[np.float64]
 TOP_OF_DOME = np.array([0.0, 0.0, 1.0])  # times R: where an intruder with no defender left sees "one"
+#: a defender at most this many base tolerances above the ground, against an intruder it can capture, has
+#: the separation rule's priority: the other defender of a pair gives way to it
+CAPTURING_OF_BASE_TOLERANCE = 2.0
 
 
 @dataclass(slots=True)
@@ -362,7 +365,11 @@ class TeamGameLoop:
         return commands
 
     def _deconflict(self, pd: list[FloatArray], commands: dict[str, Command]) -> None:
-        """The defenders' commanded velocities kept apart (the separation rule); the closest pair noted."""
+        """The defenders' commanded velocities kept apart (the separation rule); the closest pair noted.
+
+        A defender low above the base against an intruder it can capture goes first: the other of the pair
+        gives way (:func:`~perimeter_mav.runner.separation.capturing`).
+        """
         playing = [i for i, p in enumerate(self.defenders) if p.in_game]
         if len(playing) < 2:
             return
@@ -376,7 +383,16 @@ class TeamGameLoop:
         vel = np.array([commands[n].vel_g_mps for n in names])
         floor = self.defenders[playing[0]].actuator.surface
         floor_m = floor.floor_m if isinstance(floor, OnHemisphere) and floor.floor_m > 0.0 else None
-        new, acted = deconflict(positions, vel, self.separation, floor_m=floor_m, distances_m=dist)
+        low_m = CAPTURING_OF_BASE_TOLERANCE * self.ts.base.base_tolerance_m
+        first = capturing(
+            positions,
+            [self.view.target[i] for i in playing],
+            low_m=low_m,
+            can_capture=self.view.can_capture[playing],
+        )
+        new, acted = deconflict(
+            positions, vel, self.separation, floor_m=floor_m, distances_m=dist, first=first
+        )
         for row, name in enumerate(names):
             if any(row in pair for pair in acted):
                 cmd = commands[name]

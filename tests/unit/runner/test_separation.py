@@ -5,11 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from perimeter_mav.game.frames import spherical_to_cartesian
-from perimeter_mav.runner.separation import SeparationRule, deconflict
+from perimeter_mav.runner.separation import SeparationRule, capturing, deconflict
 
 R = 10.0
 DT = 0.05
@@ -82,3 +83,58 @@ def test_defenders_that_start_apart_never_come_closer_than_the_minimum(starts, g
     # one integration step may overshoot by at most the closing allowed over it (the rule is exact for
     # the commanded velocities; the sphere's curvature adds a second-order term)
     assert kept >= rule.min_distance_m - 2 * speed * DT * 0.2
+
+
+FLOOR = 0.15  # a team game's floor at R = 10 m (0.6 x the base tolerance)
+
+
+def along_base_velocity(pos, goal_azimuth, speed):
+    """Horizontal velocity along the base circle toward ``goal_azimuth``, at ``speed``."""
+    az = math.atan2(pos[1], pos[0])
+    d = goal_azimuth - az
+    v = min(speed, abs(d) * R / DT)
+    return v * math.copysign(1.0, d) * np.array([-math.sin(az), math.cos(az), 0.0])
+
+
+def race_to_the_azimuth(first):
+    """A defender on its floor runs along the base to an intruder's azimuth (0) while another descends onto
+    the same point from 0.15 rad beyond it; the first's arrival within 0.5 m (s) and the pair's closest."""
+    a = spherical_to_cartesian(-0.3, math.asin(FLOOR / R), R)
+    b = spherical_to_cartesian(0.15, 0.35, R)
+    b_goal = spherical_to_cartesian(0.0, math.asin(FLOOR / R), R)
+    rule = SeparationRule()  # 2 m, kept with the 1 m margin
+    closest, arrived = math.inf, None
+    for n in range(400):
+        vel = np.array([along_base_velocity(a, 0.0, 1.0), great_circle_velocity(b, b_goal, 1.0)])
+        wanted = vel[0].copy()
+        vel, _ = deconflict(np.array([a, b]), vel, rule, floor_m=FLOOR, first=first)
+        if first is not None and first[0] and not first[1]:
+            assert np.array_equal(vel[0], wanted)  # the one that goes first keeps its command
+        a, b = a + vel[0] * DT, b + vel[1] * DT
+        a[2], b[2] = max(a[2], FLOOR), max(b[2], FLOOR)
+        a, b = R * a / np.linalg.norm(a), R * b / np.linalg.norm(b)
+        closest = min(closest, float(np.linalg.norm(a - b)))
+        if arrived is None and R * abs(math.atan2(a[1], a[0])) <= 0.5:
+            arrived = (n + 1) * DT
+    return arrived, closest
+
+
+def test_a_defender_low_at_its_capture_goes_first_and_the_other_gives_way():
+    # alone it covers the 2.5 m to within 0.5 m of the azimuth in 2.5 s at 1 m/s: so it does when it goes first
+    arrived, closest = race_to_the_azimuth([True, False])
+    assert arrived == pytest.approx(2.5)
+    assert closest >= 2.0
+    # sharing (as both do when neither or both are low) it yields half and arrives more than a second late:
+    # the capture a team game's defender had in hand slips (docs/teams.md, "On vehicles")
+    shared, closest = race_to_the_azimuth(None)
+    assert shared > arrived + 1.0
+    assert closest >= 2.0
+    # both first is the same as neither
+    assert race_to_the_azimuth([True, True])[0] == shared
+
+
+def test_capturing_is_low_against_an_intruder_it_can_capture():
+    pos = np.array([[10.0, 0.0, 0.4], [0.0, 10.0, 0.6], [-10.0, 0.0, 0.1], [0.0, -10.0, 0.2]])
+    assert capturing(pos, [0, 1, None, 2], low_m=0.5) == [True, False, False, True]
+    no = np.array([[True, True, True], [True, True, True], [True, True, True], [True, True, False]])
+    assert capturing(pos, [0, 1, None, 2], low_m=0.5, can_capture=no) == [True, False, False, False]
