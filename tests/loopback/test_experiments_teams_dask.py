@@ -15,6 +15,7 @@ from tests.loopback.test_experiments_dask import cluster  # noqa: F401  (the fix
 pytestmark = [pytest.mark.loopback, pytest.mark.slow]
 
 
+@pytest.mark.extended  # the cluster path of run_specs is in the default suite through experiment scale / compare
 def test_teams_on_a_cluster_are_the_local_runs(tmp_path: Path, cluster: Any) -> None:  # noqa: F811
     address, _workers = cluster
     out = tmp_path / "dask"

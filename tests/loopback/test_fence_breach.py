@@ -72,7 +72,11 @@ class Rogue:
                 self.modes.append(link.mode_name)
 
 
-@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+@pytest.mark.parametrize(
+    "autopilot",
+    # PX4's own fence enforcement is also covered by test_fence_protocol (its hold before the action)
+    ["ardupilot", pytest.param("px4", marks=pytest.mark.extended)],
+)
 def test_a_second_client_pushing_the_defender_out_meets_the_autopilots_fence(tmp_path, autopilot):
     path = tmp_path / "small.toml"
     path.write_text(SMALL_TOML)
