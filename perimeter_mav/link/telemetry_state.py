@@ -210,13 +210,16 @@ class FenceStatus:
     rx_mono_s: float
 
 
-def estimator_trusts_position(flags: int) -> bool:
-    """EKF_STATUS_REPORT / ESTIMATOR_STATUS flags (the same bits): attitude, velocity and an absolute position.
+def estimator_trusts_position(flags: int, *, px4: bool = False) -> bool:
+    """EKF_STATUS_REPORT / ESTIMATOR_STATUS flags (the same low bits): attitude, velocity, an absolute position.
 
-    And none of constant-position mode, uninitialised, GPS glitching.
+    And none of constant-position mode, uninitialised, GPS glitching. ``px4``: ESTIMATOR_STATUS of PX4's
+    EKF2, whose CONST_POS_MODE bit also means "vehicle at rest" (``vehicle_at_rest`` in
+    ``Ekf::get_ekf_soln_status``: set on the ground with a good GPS position) and is no fault there; bit 10
+    is its GPS glitch.
     """
     need = M.EKF_ATTITUDE | M.EKF_VELOCITY_HORIZ | M.EKF_POS_HORIZ_ABS | M.EKF_POS_VERT_ABS
-    bad = M.EKF_CONST_POS_MODE | M.EKF_UNINITIALIZED | M.EKF_GPS_GLITCHING
+    bad = M.EKF_UNINITIALIZED | M.EKF_GPS_GLITCHING | (0 if px4 else M.EKF_CONST_POS_MODE)
     return (flags & need) == need and not flags & bad
 
 

@@ -307,7 +307,7 @@ def _estimator_check(s: VehicleSession) -> Check:
     need = "attitude, velocity, absolute position; no constant-position mode, no GPS glitch"
     if flags is None:
         return Check(s.name, "estimator", "warn", f"no {what} received", need)
-    ok = estimator_trusts_position(flags)
+    ok = estimator_trusts_position(flags, px4=not s.profile.ekf_status)
     return Check(s.name, "estimator", "pass" if ok else "fail", f"{what} flags 0x{flags:x}", need)
 
 

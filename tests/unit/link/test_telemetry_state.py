@@ -13,7 +13,7 @@ import pytest
 from perimeter_mav.link.channel import LinkCounters
 from perimeter_mav.link.errors import LinkError
 from perimeter_mav.link.profiles import PROFILES, find_profile, modes_for
-from perimeter_mav.link.telemetry_state import TelemetryState
+from perimeter_mav.link.telemetry_state import TelemetryState, estimator_trusts_position
 from perimeter_mav.mavcodec import FastMAVLink
 from perimeter_mav.mavwire import mavlink2 as M
 
@@ -196,3 +196,13 @@ def test_fence_breach_words_gps_and_fence_status_are_kept():
     px4.handle(v.heartbeat(autopilot=M.MAV_AUTOPILOT_PX4, custom_mode=6 << 16))
     px4.handle(v.msg(M.MAVLink_statustext_message(2, b"Geofence: approaching or outside geofence")))
     assert px4.fence_breach_text is not None
+
+
+def test_px4s_at_rest_bit_is_no_constant_position_fault():
+    # PX4 SIH on the ground with a good GPS position reports 0x3ff: EKF2's CONST_POS_MODE bit is set by
+    # vehicle_at_rest too (Ekf::get_ekf_soln_status); ArduPilot's EKF3 sets it only without any aiding
+    assert estimator_trusts_position(0x3FF, px4=True)
+    assert not estimator_trusts_position(0x3FF)
+    assert estimator_trusts_position(0x37F)
+    assert not estimator_trusts_position(0x3FF | M.EKF_UNINITIALIZED, px4=True)  # PX4's GPS glitch bit
+    assert not estimator_trusts_position(0x3EF, px4=True)  # no absolute horizontal position
