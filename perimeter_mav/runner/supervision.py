@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from perimeter_mav.link.vehicle_link import Heartbeat, VehicleLink
+from perimeter_mav.link.vehicle_link import Heartbeat, StatusText, VehicleLink
 from perimeter_mav.mavwire import mavlink2 as M
 
 VEHICLE_DISARMED = "vehicle_disarmed"
@@ -142,8 +142,22 @@ def fence_breach_words(link: VehicleLink, since_s: float) -> str | None:
         what = "FENCE_STATUS breach" if fs is not None and fs.breached else "SYS_STATUS geofence unhealthy"
         if fs is not None and fs.breached:
             what += f" ({_BREACH_TYPES.get(fs.breach_type, str(fs.breach_type))}, breach {fs.breach_count})"
-        st = link.last_statustext(since_s=since_s)
+        st = _fence_text(link, since_s)
         return what + (f', "{st.text}"' if st is not None else "")
+    return None
+
+
+def _fence_text(link: VehicleLink, since_s: float) -> StatusText | None:
+    """The newest STATUSTEXT since ``since_s`` that speaks of the fence, not whatever was said last.
+
+    Real ArduCopter sends FENCE_STATUS before its "Polygon fence breached": the newest text then may be an
+    EKF message.
+    """
+    for st in reversed(link.statustexts):
+        if st.rx_mono_s < since_s:
+            return None
+        if "fence" in st.text.lower():
+            return st
     return None
 
 

@@ -33,7 +33,7 @@ from tests.sitl.takeover import DEMO
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 OWN_FENCE_M = 300.0
-BREACH_WORDS = {"ardupilot": "fence breached", "px4": "Geofence: "}
+BREACH_WORDS = {"ardupilot": ("FENCE_STATUS breach (boundary", "fence breached"), "px4": ("Geofence: ",)}
 HOLD = {"ardupilot": "HOLD", "px4": "AUTO.LOITER"}
 
 
@@ -83,13 +83,23 @@ def test_fence_round_trip_uploaded_read_back_and_restored(autopilot, request, si
             w.link.close()
 
 
-@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
-def test_a_second_client_pushing_the_defender_100_m_out_mid_game(autopilot, request, sitl_procs, tmp_path):
-    """ArduCopter refuses a GUIDED position target outside its fence (ModeGuided::set_destination checks
-    it): the push never moves it out, and the game goes on to its end. PX4 follows the target in OFFBOARD
-    until its geofence fires (GF_ACTION land): the runner ends the game with ``fence_breached``."""
+@pytest.mark.parametrize(
+    ("autopilot", "push"), [("ardupilot", "position"), ("ardupilot", "velocity"), ("px4", "position")]
+)
+def test_a_second_client_pushing_the_defender_out_mid_game(autopilot, push, request, sitl_procs, tmp_path):
+    """1 s into the game a second client streams the defender a target at 50 Hz (the runner's at 20 Hz).
+
+    ``position`` 100 m outside the fence: ArduCopter refuses it (ModeGuided::set_destination checks every
+    GUIDED target against its fence), so the copter never moves out and the game goes on to its own end;
+    PX4 follows it in OFFBOARD until its geofence fires (GF_ACTION land: hold, then land) and the runner ends
+    the game with ``fence_breached``. ``velocity`` north, ArduCopter's fence avoidance off (AVOID_ENABLE 0,
+    else AC_Avoid stops it at the fence: see the next test): it crosses, its fence action (FENCE_ACTION 2,
+    land) fires and the runner ends the game with ``fence_breached``.
+    """
     scenario = write_long_scenario(tmp_path)
-    s, d, a = start_pair(autopilot, _build(request, autopilot), sitl_procs, scenario, speedup=1.0)
+    params = {"AVOID_ENABLE": 0.0} if push == "velocity" else None
+    s, d, a = start_pair(autopilot, _build(request, autopilot), sitl_procs, scenario, speedup=1.0,
+                         defender_params=params)  # fmt: skip
     fence_r = s.fence_radius
     out = tmp_path / "r.json"
     seen: list[str] = []
@@ -101,7 +111,10 @@ def test_a_second_client_pushing_the_defender_100_m_out_mid_game(autopilot, requ
             drain(proc, seen)
             rogue.start()
             time.sleep(1.0)
-            rogue.push_position_north(fence_r + 100.0)
+            if push == "position":
+                rogue.push_position_north(fence_r + 100.0)
+            else:
+                rogue.push_velocity_north(3.0)
             t_push = time.monotonic()
             proc.wait(300)
             t_exit = time.monotonic()
@@ -110,26 +123,31 @@ def test_a_second_client_pushing_the_defender_100_m_out_mid_game(autopilot, requ
             rogue.stop()
             kill_group(proc)
     result = json.loads(out.read_text())
-    print(f"{autopilot}: max distance {rogue.max_m:.1f} m (fence {fence_r:g} m), modes {rogue.modes}, "
+    print(f"{autopilot} {push}: max distance {rogue.max_m:.1f} m (fence {fence_r:g} m), modes {rogue.modes}, "
           f"exit {proc.returncode} {t_exit - t_push:.1f} s after the push, {result['terminal_event']}")  # fmt: skip
     assert rogue.max_m <= fence_r + 10.0, (rogue.max_m, rogue.modes)
     events = result["events"]
     texts = [e["text"] for e in events]
-    if autopilot == "ardupilot":
-        # never out: the target is dropped; the game goes on under the runner and ends as games end
+    if autopilot == "ardupilot" and push == "position":
+        # never out: every target is dropped; the game goes on under the runner and ends as games end
         assert rogue.max_m < fence_r, rogue.max_m
         assert proc.returncode == 0 and result["terminal_event"] == "breach", result.get("error")
         return
     assert proc.returncode == 1, "".join(seen)
     assert result["terminal_event"] == "fence_breached", result.get("error")
-    assert result["error"].startswith("defender:") and BREACH_WORDS[autopilot] in result["error"]
-    t_said = next(e["t_s"] for e in events if e["text"].startswith("defender says: Geofence"))
+    # the autopilot's words: ArduCopter's FENCE_STATUS (it comes before its "Polygon fence breached"), PX4's
+    # "Geofence: ..."; the runner's verdict within 2 s of the breach text (ArduCopter's may come after it)
+    assert result["error"].startswith("defender: the autopilot reports a fence breach: ")
+    assert any(w in result["error"] for w in BREACH_WORDS[autopilot]), result["error"]
+    t_said = next(e["t_s"] for e in events if e["text"].startswith("defender says: ")
+                  and any(w in e["text"] for w in BREACH_WORDS[autopilot]))  # fmt: skip
     t_end = next(e["t_s"] for e in events if e["level"] == "error")
-    print(f"px4: fence_breached {t_end - t_said:.2f} s after the autopilot's breach report")
+    print(f"{autopilot}: fence_breached {t_end - t_said:+.2f} s from the autopilot's breach text")
     assert t_end - t_said <= 2.0, (t_said, t_end)
     assert f"intruder: holding in {HOLD[autopilot]}" in texts
     assert not any(t.startswith("defender: holding") for t in texts)  # left to its autopilot
-    assert rogue.modes[-1] in ("AUTO.LAND", "AUTO.LOITER"), rogue.modes
+    land = "LAND" if autopilot == "ardupilot" else "AUTO.LAND"
+    assert rogue.modes[-1] == land, rogue.modes  # its own action, carried out untouched
 
 
 def test_a_runner_killed_mid_game_leaves_the_copter_inside_its_fence(ardupilot_build, sitl_procs, tmp_path):

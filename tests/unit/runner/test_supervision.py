@@ -15,7 +15,13 @@ import pytest
 from perimeter_mav.link.vehicle_link import VehicleLink
 from perimeter_mav.mavcodec import pack
 from perimeter_mav.mavwire import mavlink2 as M
-from perimeter_mav.runner.supervision import MODE_CHANGED, VEHICLE_DISARMED, SupervisionError, Supervisor
+from perimeter_mav.runner.supervision import (
+    FENCE_BREACHED,
+    MODE_CHANGED,
+    VEHICLE_DISARMED,
+    SupervisionError,
+    Supervisor,
+)
 
 GUIDED, LOITER = 4, 5  # ArduCopter custom modes
 
@@ -27,6 +33,13 @@ class _Vehicle:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.port = port
         self.mav = M.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def send(self, link: VehicleLink, msg: object) -> None:
+        """One frame to the link, read at once."""
+        frame = pack(msg, self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.sock.sendto(frame, ("127.0.0.1", self.port))
+        link.wait(0.05)
 
     def heartbeat(self, link: VehicleLink, *, armed: bool, custom_mode: int) -> None:
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
@@ -91,3 +104,24 @@ def test_a_new_heartbeat_is_checked(link_and_vehicle: tuple[VehicleLink, _Vehicl
     assert err.value.event == VEHICLE_DISARMED
     sup.release()
     sup.check()  # handed back: nothing is expected any more
+
+
+def test_a_fence_status_breach_names_a_fence_text_never_an_unrelated_one(
+    link_and_vehicle: tuple[VehicleLink, _Vehicle],
+) -> None:
+    # real ArduCopter SITL: FENCE_STATUS breached arrives before "Polygon fence breached", and the newest
+    # STATUSTEXT then may be an EKF message: it is not the autopilot's words about the breach
+    link, vehicle = link_and_vehicle
+    sup = _flying_in_guided(link, vehicle)
+    sup.watch_fence("defender")
+    vehicle.send(link, M.MAVLink_statustext_message(6, b"EKF3 IMU1 MAG0 in-flight yaw alignment complete"))
+    vehicle.send(link, M.MAVLink_fence_status_message(1, 1, M.FENCE_BREACH_BOUNDARY, 1000, 0))
+    with pytest.raises(SupervisionError) as err:
+        sup.check()
+    assert err.value.event == FENCE_BREACHED
+    assert "FENCE_STATUS breach (boundary, breach 1)" in str(err.value)
+    assert "EKF3" not in str(err.value)
+    vehicle.send(link, M.MAVLink_statustext_message(5, b"Fence breach: boundary"))
+    with pytest.raises(SupervisionError) as err:
+        sup.check()
+    assert '"Fence breach: boundary"' in str(err.value)
