@@ -42,7 +42,14 @@ from perimeter_mav.link.errors import LinkError, LinkLostError
 from perimeter_mav.link.frames import GameFrameMap
 from perimeter_mav.link.vehicle_link import VehicleLink
 from perimeter_mav.records import TeamResult
-from perimeter_mav.runner.abort import AbortAction, AbortSignals, LandAllNow, land_all_now, stop_all
+from perimeter_mav.runner.abort import (
+    SECOND_PRESS_S,
+    AbortAction,
+    AbortSignals,
+    LandAllNow,
+    land_all_now,
+    stop_all,
+)
 from perimeter_mav.runner.actuation import Actuator, Fence, FenceError, OnHemisphere, OnLevel
 from perimeter_mav.runner.autopilot_fence import SPEED_CAP_FACTOR, AutopilotFence
 from perimeter_mav.runner.mux import Attachment
@@ -399,6 +406,23 @@ class TeamRunner:
         """Still the runner's to hold: not a vehicle that left the game (lost, or a pilot has it)."""
         return all(p.lost is None for p in self.players if p.session is session)
 
+    def _second_press_window(self) -> None:
+        """After a Ctrl-C, the vehicles stopped: a second Ctrl-C may still come within SECOND_PRESS_S of it.
+
+        Stopping often takes less than that (every vehicle in its abort mode, the parameters back, in well
+        under a second on a good link); the window stays open until SECOND_PRESS_S after the first press, so
+        that the second press lands every vehicle (:class:`LandAllNow`) instead of killing the run before its
+        result is written.
+        """
+        sig = self.signals
+        if sig.signal_name != "SIGINT":
+            return
+        end = sig.last_press_s + SECOND_PRESS_S
+        if time.monotonic() < end:
+            self.events(f"press Ctrl-C again within {SECOND_PRESS_S:g} s to land every vehicle at once")
+        while time.monotonic() < end:
+            self.ticker.pump_holding()
+
     def _wind_down(self, stop: list[VehicleSession], action: AbortAction) -> None:
         """Stop the vehicles (hold, or the abort action), restore their parameters and fences, flush.
 
@@ -413,6 +437,7 @@ class TeamRunner:
                 for session in self.sessions:
                     session.restore_params()
                     session.restore_fence()
+                self._second_press_window()
             except LandAllNow:
                 self.events("second Ctrl-C: landing every vehicle at once", "warning")
                 land_all_now(self.ticker, [s for s in self.sessions if not s.left_alone and self._in_hand(s)])
