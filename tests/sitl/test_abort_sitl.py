@@ -3,7 +3,8 @@
 ``perimeter-mav play`` gets SIGINT 2 s into the game (the long game of tests/sitl/flight.py: the copter is
 flying). The copter must end on the ground and disarmed (its own LAND: it disarms itself on touching down),
 as a second ground station on SERIAL1 sees it, and the runner send no SET_POSITION_TARGET_* after the signal
-(its --tlog: every frame it sent, stamped with the wall clock). With ``--on-abort hold`` (the copter
+(its --tlog: every frame it sent, stamped with the wall clock) but, with ``hold``, the hold itself: one
+zero-velocity target where each vehicle is before its hold mode. With ``--on-abort hold`` (the copter
 would brake and hover) a second SIGINT 0.5 s after the first lands both vehicles at once (the rover's land
 mode is its HOLD).
 """
@@ -34,17 +35,17 @@ RUNNER_SYSID = 255
 TARGETS = ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT")
 
 
-def runner_setpoints_after(tlog: Path, t_unix_s: float) -> tuple[int, int]:
-    """How many SET_POSITION_TARGET_* the runner (system 255) sent before and after ``t_unix_s``."""
+def runner_setpoints_after(tlog: Path, t_unix_s: float) -> tuple[int, list]:
+    """How many SET_POSITION_TARGET_* the runner (system 255) sent before ``t_unix_s``, and those after it."""
     log = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
-    before = after = 0
+    before, after = 0, []
     while (msg := log.recv_match(type=list(TARGETS))) is not None:
         if msg.get_srcSystem() != RUNNER_SYSID:
             continue
         if msg._timestamp < t_unix_s:
             before += 1
         else:
-            after += 1
+            after.append(msg)
     return before, after
 
 
@@ -92,11 +93,16 @@ def test_ctrl_c_lands_the_copter_and_no_setpoint_follows(
     before, after = runner_setpoints_after(tlog, t_sig)
     texts = [e["text"] for e in result["events"]]
     print(f"{presses} press(es): exit {proc.returncode}, {result['terminal_event']}; on the ground and disarmed "
-          f"{t_down:.1f} s after the signal: {down}; runner setpoints {before} before, {after} after")  # fmt: skip
+          f"{t_down:.1f} s after the signal: {down}; runner setpoints {before} before, {len(after)} after")  # fmt: skip
     assert proc.returncode != 0
     assert result["terminal_event"] == "interrupted", result.get("error")
     assert down, [st.text for st in modes][-10:]
-    assert before > 0 and after == 0, (before, after)
+    assert before > 0
+    if on_abort == "land":
+        assert after == [], after
+    else:  # the hold itself: one zero-velocity target where each vehicle is, then its hold mode, no more
+        assert len(after) <= 2 and {m.target_system for m in after} <= {1, 2}, after
+        assert all((m.vx, m.vy, m.vz) == (0.0, 0.0, 0.0) for m in after), after
     if presses == 1:
         assert "defender: abort: land, in LAND" in texts, texts[-15:]
         assert "intruder: abort: land, in HOLD" in texts, texts[-15:]
