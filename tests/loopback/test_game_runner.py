@@ -207,6 +207,44 @@ def test_ctrl_c_holds_both_vehicles_and_writes_the_result(tmp_path):
                 link.close()
 
 
+def test_a_second_ctrl_c_after_the_vehicles_stopped_still_lands_them_and_the_result_is_written(tmp_path):
+    # stopping on a good link is done well before the 3 s window ends: the second press must still land
+    # every vehicle, and must not kill the run before its result is written
+    d_home, a_home = sim_homes(load_scenario(str(REPO / "mission" / "demo.toml")))
+    with sim_pair(
+        ["--vehicle", "quad", "--sysid", "1", f"--home={d_home}", "--speedup", "2"],
+        ["--vehicle", "rover", "--sysid", "2", f"--home={a_home}", "--speedup", "2"],
+    ) as (d, a):
+        out = tmp_path / "int.json"
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "perimeter_mav.cli", "play", str(REPO / "mission" / "demo.toml"),
+             "--defender", d.url, "--intruder", a.url, "--json", str(out)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, start_new_session=True,
+        )  # fmt: skip
+        try:
+            assert proc.stdout is not None
+            for line in proc.stdout:
+                if "game start" in line:
+                    break
+            time.sleep(1.0)
+            os.killpg(proc.pid, signal.SIGINT)
+            time.sleep(1.5)
+            os.killpg(proc.pid, signal.SIGINT)
+            stdout, stderr = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+        assert "Traceback" not in stderr
+        result = json.loads(out.read_text())
+        assert result["terminal_event"] == "interrupted", stdout + stderr
+        texts = [e["text"] for e in result["events"]]
+        assert "defender: holding in BRAKE" in texts  # the first press: hold, done before the second
+        assert "second Ctrl-C: landing every vehicle at once" in texts
+        assert "defender: land now: LAND accepted (second Ctrl-C)" in texts
+        assert "intruder: land now: HOLD accepted (second Ctrl-C)" in texts
+
+
 def test_vehicle_that_stops_answering_is_named_within_two_seconds(tmp_path):
     path = _write_small(tmp_path)
     scenario = load_scenario(path)
