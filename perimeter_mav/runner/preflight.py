@@ -328,11 +328,20 @@ def _battery_check(s: VehicleSession, run: RunPlan, values: Values) -> Check:
         f"{limit_text}; need >= {need:.0f} % ({lim.battery_reserve_pct:g} % reserve + "
         f"{run.expected_minutes:.1f} min x {rate:g} %/min)"
     )
+    # a % counted since boot (100 at boot whatever the pack) with no low-voltage threshold judges nothing
+    # (ArduPilot with BATT_LOW_VOLT 0, its default: a nearly empty pack passed on real SITL)
+    blind = low is None and p.battery_pct_counted is not None
     status: Status = "pass"
     if (low is not None and volts <= low) or (pct is not None and pct < need):
         status = "fail"
-    elif (low is not None and volts <= 1.05 * low) or (pct is not None and pct < need + lim.battery_warn_pct):
+    elif (
+        blind
+        or (low is not None and volts <= 1.05 * low)
+        or (pct is not None and pct < need + lim.battery_warn_pct)
+    ):
         status = "warn"
+    if blind:
+        limit = f"{limit_text}: the pack is not judged, set it; need >= {need:.0f} % of a counted charge"
     return Check(s.name, "battery", status, value, limit)
 
 
