@@ -30,7 +30,7 @@ from tests.sitl.flight import (
     write_long_scenario,
 )
 
-pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(900)]
 RUNNER_SYSID = 255
 TARGETS = ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT")
 

@@ -31,7 +31,7 @@ from tests.sitl.flight import (
 )
 from tests.sitl.takeover import DEMO
 
-pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(900)]
 OWN_FENCE_M = 300.0
 BREACH_WORDS = {"ardupilot": ("FENCE_STATUS breach (boundary", "fence breached"), "px4": ("Geofence: ",)}
 HOLD = {"ardupilot": "HOLD", "px4": "AUTO.LOITER"}

@@ -23,7 +23,7 @@ from perimeter_mav.mavwire import mavlink2 as M
 from tests.sitl.flight import Watcher, start_pair
 from tests.sitl.takeover import DEMO, REPO
 
-pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(900)]
 
 
 def _scenario(
