@@ -90,7 +90,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if "--json" in args.extra:
         args.extra.remove("--json")
         args.json = True
-    if args.what in ("soak", "faults", "experiment", "team-loop"):  # their own options follow the name
+    if args.what in _BENCH_WITH_OPTIONS:  # their own options follow the name
         module = importlib.import_module(f"mission.bench.{args.what.replace('-', '_')}")
         return int(module.main([*args.extra, *(["--json"] if args.json else [])]))
     if args.extra:
@@ -122,6 +122,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             print(f"{key}: {value:.4g}" if isinstance(value, float) else f"{key}: {value}")
     return 0
 
+
+#: benchmarks that take their own options after the name (each module's ``main(argv)``)
+_BENCH_WITH_OPTIONS = ("soak", "faults", "experiment", "team-loop", "firmware")
 
 _BENCH_MODULES = {
     "solver": "solver",
@@ -1178,17 +1181,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser(
         "bench",
-        help="benchmarks (mission/bench: solver, team, physics, sim, loop, team-loop, recorder, soak, faults, experiment)",
+        help="benchmarks (mission/bench: solver, team, physics, sim, loop, team-loop, recorder, soak, faults, experiment, firmware)",
         allow_abbrev=False,
     )
-    bench.add_argument(
-        "what", choices=[*_BENCH_MODULES, "soak", "faults", "experiment", "team-loop"], help="what to measure"
-    )
+    bench.add_argument("what", choices=[*_BENCH_MODULES, *_BENCH_WITH_OPTIONS], help="what to measure")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument(
         "extra",
         nargs=argparse.REMAINDER,
-        help="soak / faults / experiment: their own options (see --help of each)",
+        help="soak / faults / experiment / team-loop / firmware: their own options (see --help of each)",
     )
     bench.set_defaults(func=_cmd_bench)
     return parser

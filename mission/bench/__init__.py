@@ -12,6 +12,7 @@
 | soak | ``soak`` | many games in one process: descriptors, threads, memory flat |
 | faults | ``faults`` | games over lossy links: completion share (realtime), bit-for-bit (lockstep) |
 | experiment | ``experiment`` | sweep throughput: fixed cost per run and runs per minute, fresh vs reused vehicles |
+| firmware | ``firmware`` | the demo K times on real ArduPilot / PX4 firmware on perimeter-sim's physics: l_d/R spread, x real time |
 
 Benchmarks sit above the library and the simulator (they import both), like the experiments.
 """
