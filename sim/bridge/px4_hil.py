@@ -27,7 +27,7 @@ seeded, above one quantisation step; GPS exact unless asked; magnetic field the 
 from __future__ import annotations
 
 import math
-import selectors
+import select
 import socket
 import sys
 import time
@@ -117,6 +117,7 @@ class Px4HilBridge:
         self.listener.setblocking(False)
         self.address: tuple[str, int] = self.listener.getsockname()
         self.conn: socket.socket | None = None
+        self._poll = select.poll()  # PX4's connection once it is there: one system call per wait
         self.parser = FastMAVLink(None, srcSystem=1, srcComponent=mav.MAV_COMP_ID_SYSTEM_CONTROL)
         self.parser.robust_parsing = True
         self.encoder = mav.MAVLink(None, srcSystem=1, srcComponent=mav.MAV_COMP_ID_SYSTEM_CONTROL)
@@ -159,16 +160,14 @@ class Px4HilBridge:
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         conn.setblocking(False)
         self.conn = conn
+        self._poll.register(conn, select.POLLIN)
 
     def _read(self, timeout_s: float) -> bool:
         """Read what PX4 sent, waiting up to ``timeout_s``; True if anything came (False: nothing or closed)."""
         conn = self.conn
         assert conn is not None
-        if timeout_s > 0:
-            with selectors.DefaultSelector() as sel:
-                sel.register(conn, selectors.EVENT_READ)
-                if not sel.select(timeout_s):
-                    return False
+        if timeout_s > 0 and not self._poll.poll(max(1, math.ceil(timeout_s * 1000.0))):  # ms
+            return False
         try:
             data = conn.recv(65536)
         except (BlockingIOError, InterruptedError):
