@@ -267,9 +267,12 @@ def _compare_outputs(
     per_strategy = compare.summary(rows, strategies)
     per_config = compare.by_config(rows, strategies)
     plots = compare.plot(per_config, out, model, strategies) if rows else []
-    cols = ["config", "reading", "psi0_rad", "phi0_rad", "r0_over_R", "optimal_l_s_over_R_mean",
-            "baseline_l_s_over_R_mean", "optimal_first_order_l_s_over_R", "baseline_first_order_l_s_over_R",
-            "optimal_defender_wins", "baseline_defender_wins", "baseline_better", "first_order_baseline_better"]  # fmt: skip
+    chosen = list(strategies or compare.STRATEGIES)
+    cols = ["config", "reading", "psi0_rad", "phi0_rad", "r0_over_R"]
+    for suffix in ("l_s_over_R_mean", "first_order_l_s_over_R", "defender_wins"):
+        cols += [f"{strat}_{suffix}" for strat in chosen]
+    if {"optimal", "baseline"} <= set(chosen):
+        cols += ["baseline_better", "first_order_baseline_better"]
     sections = [("Summary", per_config, cols)]
     if strategies is not None:
         strategy_cols = ["config", "strategy", "reading", "trials", "l_s_over_R_mean", "l_s_over_R_std",
