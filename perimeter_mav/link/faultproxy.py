@@ -1,6 +1,7 @@
 """A fault-injecting UDP proxy for MAVLink links, each direction on its own, seeded.
 
-Loss, delay, jitter, duplication, reordering, corruption, blackouts and the targeted loss of chosen messages.
+Loss, delay, jitter, duplication, reordering, corruption, blackouts, the targeted loss of chosen messages and
+a bandwidth limit with a queue (a telemetry radio).
 
     python -m perimeter_mav.link.faultproxy --target 127.0.0.1:14560 [--listen 127.0.0.1:0] [--loss 0.05] ...
 
@@ -17,6 +18,17 @@ MAVLink message MSG (with FIELD == VALUE), after letting the first SKIP of them 
 ``--blackout-on DIR:MSG[:FIELD=VALUE]:N:DURATION`` starts a blackout of DURATION seconds when the Nth such
 datagram has passed (e.g. the 20th velocity-only target of a game). ``--blackout START:DURATION``
 (seconds after the first datagram) drops everything both ways in that window.
+
+Bandwidth: ``--baud BAUD`` carries BAUD / 10 bytes a second each way, what a serial radio does at that air
+rate with 8N1 framing (a start and a stop bit per byte: ``--baud 57600`` is 5760 B/s, a SiK radio at
+AIR_SPEED 64 with its serial port at 57600), or ``--bandwidth-Bps N`` (``--bandwidth-Bps-up`` /
+``--bandwidth-Bps-down`` for one direction) N bytes a second. Each direction has a queue of ``--queue-bytes``
+(default 4096) in front of the link: a datagram leaves when every byte ahead of it and its own have gone out
+(the latency a byte sees is the queue ahead of it over the rate), and one that does not fit in the queue is
+dropped at the tail and counted (``overflowed``). The limit applies to what survives the other faults, before
+the delay. The counters then say, per direction, the bytes offered and delivered (``bytes_in``,
+``bytes_out``), the fullest queue (``queue_max_bytes``) and the highest rate offered over
+``RATE_WINDOW_S`` seconds (``in_Bps_max``).
 """
 
 from __future__ import annotations
@@ -31,9 +43,78 @@ import signal
 import socket
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 Address = tuple[str, int]
+
+BITS_PER_BYTE_8N1 = 10  # a serial byte with 8N1 framing: a start bit, 8 data bits, a stop bit
+DEFAULT_QUEUE_BYTES = 4096
+MAX_FRAME_BYTES = 280  # the longest MAVLink 2 frame (signed, 255-byte payload): a queue holds at least one
+RATE_WINDOW_S = 5.0  # the offered rate's windows (``in_Bps_max``)
+
+
+@dataclass(slots=True)
+class ByteRateLimiter:
+    """A link that carries ``rate_Bps`` bytes a second behind a queue of ``queue_bytes`` (tail drop).
+
+    No list of what waits: the link is busy until ``busy_until_s``, so the bytes queued at any time are
+    what is left of that at the rate. A datagram admitted at ``now`` is through when the bytes ahead of it
+    and its own are.
+    """
+
+    rate_Bps: float
+    queue_bytes: int = DEFAULT_QUEUE_BYTES
+    busy_until_s: float = 0.0
+    overflowed: int = 0  # datagrams dropped at the tail of a full queue
+    overflowed_bytes: int = 0
+    queue_max_bytes: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.rate_Bps > 0:
+            raise ValueError(f"bandwidth must be > 0 bytes/s, got {self.rate_Bps}")
+        if self.queue_bytes < MAX_FRAME_BYTES:
+            raise ValueError(
+                f"queue must hold at least one frame ({MAX_FRAME_BYTES} bytes), got {self.queue_bytes}"
+            )
+
+    def queued_bytes(self, now: float) -> float:
+        """Bytes admitted and not through yet at ``now``."""
+        return max(self.busy_until_s - now, 0.0) * self.rate_Bps
+
+    def admit(self, size: int, now: float) -> float | None:
+        """When the last byte of a datagram of ``size`` bytes offered at ``now`` is through; None: dropped."""
+        ahead = self.queued_bytes(now)
+        if ahead + size > self.queue_bytes:
+            self.overflowed += 1
+            self.overflowed_bytes += size
+            return None
+        self.queue_max_bytes = max(self.queue_max_bytes, round(ahead + size))
+        self.busy_until_s = max(self.busy_until_s, now) + size / self.rate_Bps
+        return self.busy_until_s
+
+
+@dataclass(slots=True)
+class RateMeter:
+    """Bytes per ``window_s`` window from the first one on; the highest window's rate."""
+
+    window_s: float = RATE_WINDOW_S
+    total: int = 0
+    _start_s: float | None = None
+    _window_end_s: float = 0.0
+    _in_window: int = 0
+    max_Bps: float = 0.0
+
+    def add(self, size: int, now: float) -> None:
+        """Count ``size`` bytes at ``now``."""
+        self.total += size
+        if self._start_s is None:
+            self._start_s, self._window_end_s = now, now + self.window_s
+        while now >= self._window_end_s:
+            self.max_Bps = max(self.max_Bps, self._in_window / self.window_s)
+            self._in_window = 0
+            self._window_end_s += self.window_s
+        self._in_window += size
 
 
 @dataclass
@@ -53,6 +134,9 @@ class Direction:
     corrupted: int = 0
     targeted: int = 0
     held: bytes | None = None  # a datagram held back to be sent after the next one (reordering)
+    limit: ByteRateLimiter | None = None  # the bandwidth limit and its queue (None: unlimited)
+    offered: RateMeter = field(default_factory=RateMeter)  # bytes that arrived to go this way
+    bytes_out: int = 0  # bytes delivered
 
 
 @dataclass
@@ -77,9 +161,25 @@ class _Due:
     direction: str = field(compare=False)
 
 
-def _hostport(text: str) -> Address:
+def parse_hostport(text: str) -> Address:
+    """``HOST:PORT`` (``:PORT``: 127.0.0.1) as an address."""
     host, _, port = text.rpartition(":")
     return host or "127.0.0.1", int(port)
+
+
+def positive_number(kind: type[int] | type[float]) -> Callable[[str], float]:
+    """An argparse type: a number of ``kind`` above 0 (else one line saying so)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+        return value
+
+    return parse
 
 
 def _parse_trigger(text: str) -> tuple[DropRule, float]:
@@ -163,6 +263,7 @@ class FaultProxy:
         d = self.dirs[direction]
         if self.t0 is None:
             self.t0 = now
+        d.offered.add(len(data), now)
         for rule in self.drops:
             if rule.direction == direction and rule.done < rule.count and self._carries(data, rule):
                 rule.seen += 1
@@ -193,10 +294,20 @@ class FaultProxy:
                 d.held = data  # goes out right after the next datagram of this direction
                 d.reordered += 1
                 continue
-            self._queue(now + max(delay, 0.0), data, direction)
+            self._through(d, now, max(delay, 0.0), data, direction)
             if d.held is not None:
-                self._queue(now + max(delay, 0.0), d.held, direction)
+                self._through(d, now, max(delay, 0.0), d.held, direction)
                 d.held = None
+
+    def _through(self, d: Direction, now: float, delay_s: float, data: bytes, direction: str) -> None:
+        """Queue ``data`` to leave after the bandwidth limit (if any) and the delay."""
+        t = now
+        if d.limit is not None:
+            through = d.limit.admit(len(data), now)
+            if through is None:
+                return  # tail drop: counted by the limiter
+            t = through
+        self._queue(t + delay_s, data, direction)
 
     def _queue(self, t: float, data: bytes, direction: str) -> None:
         self.n += 1
@@ -210,7 +321,9 @@ class FaultProxy:
                     self.target_sock.sendto(due.data, self.target)
                 elif self.client is not None:
                     self.client_sock.sendto(due.data, self.client)
-                self.dirs[due.direction].sent += 1
+                d = self.dirs[due.direction]
+                d.sent += 1
+                d.bytes_out += len(due.data)
             except OSError:
                 pass
 
@@ -240,17 +353,27 @@ class FaultProxy:
                     self.inject(data, key.data, time.monotonic())
             self._flush_due(time.monotonic())
 
-    def counters(self) -> dict[str, dict[str, int]]:
-        """What happened, per direction."""
+    def counters(self) -> dict[str, dict[str, float]]:
+        """What happened, per direction (the bandwidth's counters where there is a limit)."""
         keys = ("sent", "dropped", "duplicated", "reordered", "corrupted", "targeted")
-        return {name: {k: getattr(d, k) for k in keys} for name, d in self.dirs.items()}
+        out: dict[str, dict[str, float]] = {}
+        for name, d in self.dirs.items():
+            c: dict[str, float] = {k: getattr(d, k) for k in keys}
+            c["bytes_in"], c["bytes_out"] = d.offered.total, d.bytes_out
+            c["in_Bps_max"] = d.offered.max_Bps
+            if d.limit is not None:
+                c["rate_Bps"] = d.limit.rate_Bps
+                c["overflowed"] = d.limit.overflowed
+                c["queue_max_bytes"] = d.limit.queue_max_bytes
+            out[name] = c
+        return out
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the proxy."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--listen", type=_hostport, default=("127.0.0.1", 0))
-    p.add_argument("--target", type=_hostport, required=True)
+    p.add_argument("--listen", type=parse_hostport, default=("127.0.0.1", 0))
+    p.add_argument("--target", type=parse_hostport, required=True)
     for name in ("loss", "dup", "reorder", "corrupt"):
         p.add_argument(f"--{name}", type=float, default=0.0, help="probability per datagram, both ways")
         p.add_argument(f"--{name}-up", type=float, default=None)
@@ -260,16 +383,39 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--drop", type=_parse_drop, action="append", default=[])
     p.add_argument("--blackout", action="append", default=[], metavar="START:DURATION")
     p.add_argument("--blackout-on", type=_parse_trigger, action="append", default=[])
+    p.add_argument(
+        "--baud", type=positive_number(int), default=None, help="BAUD / 10 bytes/s each way (8N1 serial)"
+    )
+    p.add_argument(
+        "--bandwidth-Bps", type=positive_number(float), default=None, help="bytes per second each way"
+    )
+    p.add_argument("--bandwidth-Bps-up", type=positive_number(float), default=None)
+    p.add_argument("--bandwidth-Bps-down", type=positive_number(float), default=None)
+    p.add_argument(
+        "--queue-bytes",
+        type=positive_number(int),
+        default=DEFAULT_QUEUE_BYTES,
+        help=f"each direction's queue in front of the bandwidth limit (at least {MAX_FRAME_BYTES})",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--exit-on-eof", action="store_true")
     args = p.parse_args(argv)
+    if args.baud is not None and args.bandwidth_Bps is not None:
+        p.error("--baud and --bandwidth-Bps say the same thing: give one")
+    if args.queue_bytes < MAX_FRAME_BYTES:
+        p.error(f"--queue-bytes must hold one frame: at least {MAX_FRAME_BYTES}, got {args.queue_bytes}")
+    if args.baud is not None:
+        args.bandwidth_Bps = args.baud / BITS_PER_BYTE_8N1
 
     def direction(which: str) -> Direction:
         def pick(name: str) -> float:
             v = getattr(args, f"{name}_{which}")
             return float(getattr(args, name) if v is None else v)
 
+        rate = getattr(args, f"bandwidth_Bps_{which}")
+        rate = args.bandwidth_Bps if rate is None else rate
         return Direction(
+            limit=None if rate is None else ByteRateLimiter(rate, args.queue_bytes),
             loss=pick("loss"),
             delay_s=args.delay_ms / 1000.0,
             jitter_s=args.jitter_ms / 1000.0,
