@@ -183,6 +183,8 @@ class TelemetryState:
         self.rx_frames = 0  # frames accepted from the autopilot component
         self.seq_rx_index: dict[int, int] = {}  # sequence number -> rx_frames index of its last arrival
         self.positions_accepted = 0  # LOCAL_POSITION_NED kept so far (LocalState.seq of the newest)
+        #: message id -> how many the vehicle sent us (which streams it pushes: runner.streams stops the rest)
+        self.rx_ids: dict[int, int] = {}
         self._seen_seq: collections.deque[int] = collections.deque(maxlen=SEQ_WINDOW)
 
     # ----------------------------------------------------------------- admission and dispatch
@@ -220,6 +222,8 @@ class TelemetryState:
         now = self.clock()
         self.counters.rx_messages += 1
         self.last_rx_s = now
+        ids, mid = self.rx_ids, header.msgId
+        ids[mid] = ids.get(mid, 0) + 1
         if mtype in TARGETED_TYPES and not self._addressed_to_us(msg):
             return 0  # the answer to another client on the same link (a ground station behind a router)
         handler = self.HANDLERS.get(mtype)

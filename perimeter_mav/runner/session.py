@@ -85,6 +85,7 @@ class VehicleSession:
         self.profile_: AutopilotProfile | None = None
         self.frame: GameFrameMap | None = None  # the vehicle's local frame in the game frame (once ready)
         self._restore: list[tuple[str, float]] = []  # parameters changed for the run: (name, old value)
+        self.wants_attitude = False  # ATTITUDE_QUATERNION asked for (runner.streams keeps it)
         ticker.supervisor.watch(name, link)
         if say_statustexts:
             link.on_statustext = self._on_statustext
@@ -123,11 +124,13 @@ class VehicleSession:
     def request_streams(self, position_hz: float, *, attitude: bool, origin: bool) -> None:
         """What the run needs, at the rates it needs; the rest of the default streams slowed to 2 Hz.
 
-        Less to decode between a state's arrival and the decision on it. ``attitude``: ATTITUDE_QUATERNION
+        Less to decode between a state's arrival and the decision on it (and, realtime, once the vehicles are
+        ready, :func:`~perimeter_mav.runner.streams.trim_streams` stops the rest). ``attitude``: ATTITUDE_QUATERNION
         at 10 Hz; ``origin``: ask for the EKF origin (HOME_POSITION / GPS_GLOBAL_ORIGIN).
         """
         link, p = self.link, self.profile
         link.request_interval(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, position_hz)
+        self.wants_attitude = attitude
         if attitude:
             link.request_interval(M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 10.0)
         link.request_interval(M.MAVLINK_MSG_ID_HEARTBEAT, HEARTBEAT_HZ, required=False)

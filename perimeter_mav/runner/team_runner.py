@@ -42,6 +42,7 @@ from perimeter_mav.runner.separation import SeparationRule
 from perimeter_mav.runner.session import SessionError, VehicleSession, hold_all, wait_ready
 from perimeter_mav.runner.start import StartPlan, prepare_in_waves, transit
 from perimeter_mav.runner.stats import LoopStats, link_summary
+from perimeter_mav.runner.streams import trim_streams
 from perimeter_mav.runner.supervision import SupervisionError
 from perimeter_mav.runner.team_loop import TeamGameLoop, TeamOutcome, TeamPlayer
 from perimeter_mav.runner.team_results import last_positions, team_result
@@ -180,6 +181,7 @@ class TeamRunner:
         """Ready, mapped to the game frame, armed, airborne (air vehicles), all still at their start points."""
         s = self.ts.base
         wait_ready(self.ticker, self.events, self.sessions, s.ready_timeout_s)
+        trim_streams(self.sessions)
         for session in self.sessions:
             session.frame = GameFrameMap(self.center, session.link.geo_origin())
             session.event(

@@ -8,9 +8,13 @@ age of a vehicle's newest state on that vehicle's own clock.
   vehicle advances by the loop period; a game decides as soon as every position stamped at the end of the
   period is in (``fresh_states``), and the tick's setpoints ride in the next period's advance
   (:meth:`LockstepTimebase.begin_next`), so they apply at the same sim instant on every vehicle.
-- :class:`RealtimeTimebase`: the loop ticks on its own clock, which runs at the vehicles' rate (their
-  speed-up, estimated from TIMESYNC), whatever arrives or not; a state's age is measured on the vehicle's own
-  clock.
+- :class:`RealtimeTimebase`: the loop's period passes on its own clock, which runs at the vehicles' rate
+  (their speed-up, estimated from TIMESYNC); a game then decides as soon as every vehicle's first state
+  since that clock edge is in (``fresh_states``), so it decides on states that are a fraction of a
+  millisecond old instead of up to a stream period (deciding on the clock edge, the newest state's age is
+  uniform over the stream period). The next edge is one period after this one, not after the decision:
+  the loop keeps its rate. A vehicle whose state does not come within a period is decided on with what
+  there is (the degraded case). A state's age is measured on the vehicle's own clock.
 - :class:`FirmwareLockstepTimebase`: real firmware (ArduPilot, PX4 SITL) on perimeter-sim's physics
   (``perimeter-sim --physics-for``): the runner's links go to the firmware for commands and telemetry, and a
   clock link to each physics process carries the advances; each advance becomes that much of the
@@ -234,18 +238,44 @@ class RealtimeTimebase:
         return None
 
     def wait_period(self, *, fresh_states: bool = False) -> None:
-        """Wait one loop period on the loop's own clock (running at the vehicles' rate)."""
+        """Wait one loop period on the loop's own clock (running at the vehicles' rate).
+
+        ``fresh_states``: then until every vehicle's first state since the clock edge is in (module
+        docstring), at most one more period.
+        """
         self.rate = self.clock_rate()
-        due = self._clock_wall_s + self.period_s / self.rate
+        period_wall_s = self.period_s / self.rate
+        due = self._clock_wall_s + period_wall_s
         while True:
             now = time.monotonic()
             if now >= due:
                 break
             self.mux.wait_any(min(due - now, POLL_S))
             self.on_wait()
+        if fresh_states:
+            self._wait_fresh(due, due + period_wall_s)
         # sim time by the loop's clock; if the CPU fell far behind, slip instead of bursting
         self.sim_time_s += self.period_s
         self._clock_wall_s = due if now - due < SLIP_S else now
+
+    def _wait_fresh(self, since_s: float, deadline_s: float) -> None:
+        """Until every link has a state that arrived at ``since_s`` or later, or ``deadline_s`` (wall clock).
+
+        Decoding stops right after the datagram that carried a position (the rest waits for the next
+        read), so the decision is not delayed by the telemetry queued behind it.
+        """
+        links = self.links
+        while True:
+            for link in links:
+                local = link.local
+                if local is None or local.rx_mono_s < since_s:
+                    break
+            else:
+                return
+            now = time.monotonic()
+            if now >= deadline_s:
+                return
+            self.mux.wait_any(min(deadline_s - now, POLL_S), until_position=True)
 
     def vehicle_now_s(self, link: VehicleLink) -> float:
         """The vehicle's clock from TIMESYNC; before an answer, its newest state aged here at the clock rate."""
