@@ -369,8 +369,8 @@ class FaultProxy:
         return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the proxy."""
+def build_parser() -> argparse.ArgumentParser:
+    """The proxy's flags (module docstring)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--listen", type=parse_hostport, default=("127.0.0.1", 0))
     p.add_argument("--target", type=parse_hostport, required=True)
@@ -399,6 +399,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--exit-on-eof", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the proxy."""
+    p = build_parser()
     args = p.parse_args(argv)
     if args.baud is not None and args.bandwidth_Bps is not None:
         p.error("--baud and --bandwidth-Bps say the same thing: give one")
