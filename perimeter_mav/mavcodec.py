@@ -7,8 +7,10 @@ operations:
 
 - :class:`FastMAVLink` (a ``MAVLink`` subclass): ``parse_buffer`` frames a datagram by its length bytes
   and decodes known, unsigned MAVLink 2 frames with a per-message plan made once (struct, field order,
-  arrays, strings); anything else (MAVLink 1, signed frames, unknown ids, a frame cut short, garbage) is
-  handed to pymavlink's own parser from that byte on, so the result is the same message for message.
+  arrays, strings), and a whole frame of an id the dialect does not know as pymavlink's ``MAVLink_unknown``
+  (with the frame's header, where pymavlink leaves it empty); anything else (MAVLink 1, signed frames, a
+  frame cut short, garbage) is handed to pymavlink's own parser from that byte on, so the result is the same
+  message for message.
 - :func:`pack`: one message to one frame (MAVLink 2, unsigned) with a per-message plan; with signing it is
   pymavlink's ``pack``.
 - :class:`FrameEncoder`: the frame of one message type straight from its field values, without a message
@@ -88,7 +90,13 @@ class FastMAVLink(M.MAVLink):  # type: ignore[misc]
             msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
             plan = _plan(msgid)
             if plan is None:
-                break
+                if msgid in M.mavlink_map or _mcrf4xx is None:
+                    break
+                out.append(_unknown(data[i:end], msgid))  # pymavlink's (no CRC to check), with its header
+                self.total_bytes_received += end - i
+                self.total_packets_received += 1
+                i = end
+                continue
             frame = data[i:end]
             crc = data[end - 2] | (data[end - 1] << 8)
             if _mcrf4xx(frame[1:-2] + bytes((plan.crc_extra,)), 0xFFFF) != crc:
@@ -137,6 +145,17 @@ class FastMAVLink(M.MAVLink):  # type: ignore[misc]
         m._crc = crc
         m._header = M.MAVLink_header(msgid, 0, frame[3], mlen, frame[4], frame[5], frame[6])
         return m
+
+
+def _unknown(frame: bytes, msgid: int) -> Any:
+    """The ``MAVLink_unknown`` pymavlink makes of a frame whose id its dialect lacks, with the frame's header.
+
+    pymavlink leaves that message's header empty (id -2, system 0); here it is the frame's, so the vehicle's
+    messages of ids the dialect does not know are still the vehicle's (its stream census).
+    """
+    m = M.MAVLink_unknown(msgid, bytearray(frame))
+    m._header = M.MAVLink_header(msgid, 0, frame[3], frame[1], frame[4], frame[5], frame[6])
+    return m
 
 
 def _payload_only(mav: Any, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
