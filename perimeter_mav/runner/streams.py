@@ -40,6 +40,7 @@ NOT_STREAMS = frozenset(
     (
         M.MAVLINK_MSG_ID_HEARTBEAT,
         M.MAVLINK_MSG_ID_COMMAND_ACK,
+        M.MAVLINK_MSG_ID_COMMAND_LONG,  # PX4 commands its other components (and broadcasts some)
         M.MAVLINK_MSG_ID_PARAM_VALUE,
         M.MAVLINK_MSG_ID_STATUSTEXT,
         M.MAVLINK_MSG_ID_TIMESYNC,
