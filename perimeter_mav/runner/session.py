@@ -86,6 +86,7 @@ class VehicleSession:
         self.frame: GameFrameMap | None = None  # the vehicle's local frame in the game frame (once ready)
         self._restore: list[tuple[str, float]] = []  # parameters changed for the run: (name, old value)
         self.wants_attitude = False  # ATTITUDE_QUATERNION asked for (runner.streams keeps it)
+        self.stopped_streams: set[int] = set()  # the ids runner.streams asked the vehicle to stop
         ticker.supervisor.watch(name, link)
         if say_statustexts:
             link.on_statustext = self._on_statustext

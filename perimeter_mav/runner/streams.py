@@ -7,7 +7,9 @@ needs; the autopilots push more by default (PX4's offboard link some 430 message
 ALTITUDE, ESTIMATOR_STATUS, ...). Once every vehicle is ready, :func:`trim_streams` stops each message the
 vehicle has sent so far (its :attr:`~perimeter_mav.link.telemetry_state.TelemetryState.rx_ids` census,
 ids the dialect does not know included) that the game does not read, with SET_MESSAGE_INTERVAL and an
-interval of -1 (MAVLink: -1 disables the message, 0 would restore its default rate). The heartbeat and the
+interval of -1 (MAVLink: -1 disables the message, 0 would restore its default rate); once more when they are
+at their start points, for what arming and take-off started (PX4 Rover's ESC_INFO, ESC_STATUS and
+SERVO_OUTPUT_RAW: 1.1 kB/s; ArduPilot's NAV_CONTROLLER_OUTPUT, POSITION_TARGET_*). The heartbeat and the
 answers to requests (acks, parameters, mission items, status texts) are no streams and are never asked to
 stop; a refusal is dropped (PX4 keeps some of its own). In lockstep nothing is asked: the vehicles' frames
 stay as they were, bit for bit.
@@ -62,11 +64,11 @@ NOT_STREAMS = frozenset(
 
 
 def streams_to_stop(session: VehicleSession) -> list[int]:
-    """The ids this vehicle has pushed that the game does not read (ascending)."""
+    """The ids this vehicle has pushed that the game does not read and it was not asked to stop yet."""
     need = set(GAME_STREAMS)
     if not session.wants_attitude:
         need.discard(M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION)
-    return sorted(set(session.link.rx_ids) - need - NOT_STREAMS)
+    return sorted(set(session.link.rx_ids) - need - NOT_STREAMS - session.stopped_streams)
 
 
 def trim_streams(sessions: Sequence[VehicleSession]) -> None:
@@ -77,6 +79,7 @@ def trim_streams(sessions: Sequence[VehicleSession]) -> None:
         stop = streams_to_stop(session)
         for msg_id in stop:
             session.link.request_interval(msg_id, 0.0, required=False)  # interval -1: disabled
+        session.stopped_streams.update(stop)
         if stop:
             names = [M.mavlink_map[i].msgname if i in M.mavlink_map else str(i) for i in stop]
             session.event(f"streams the game does not read stopped: {', '.join(names)}")

@@ -210,6 +210,7 @@ class TeamRunner:
             tolerance_m=s.start_tolerance_m,
             timeout_s=s.start_timeout_s,
         )
+        trim_streams(self.sessions)  # what arming and take-off started
 
     def _intruder_start(self, p: TeamPlayer) -> FloatArray:
         a0 = np.array(p.spec.start_g_m, dtype=float)

@@ -224,7 +224,38 @@ def test_a_realtime_game_over_serial_ptys_at_57600_baud(pty_bridge):
     assert result.get("error") is None, result.get("error")
     assert result["links"]["defender"]["endpoint"] == bridges[0].url
     assert result["terminal_event"] in ("capture", "breach") and result["loop"]["ticks"] > 20
+    # what the vehicles push beyond the game's streams was stopped once they were ready (realtime)
+    stopped = [e["text"] for e in result["events"] if "streams the game does not read stopped" in e["text"]]
+    assert len(stopped) == 2 and all("GLOBAL_POSITION_INT" in t and "ATTITUDE," in t for t in stopped), stopped
+    assert not any("LOCAL_POSITION_NED" in t or "HEARTBEAT" in t for t in stopped), stopped
     for c in counters:
         for way in ("up", "down"):
             assert c[way]["rate_Bps"] == RATE_BPS and c[way]["overflowed"] == 0, c
             assert c[way]["in_Bps_max"] < 0.8 * RATE_BPS, c  # the game's telemetry fits the radio
+
+
+def _demo_game(fault_proxy, *radio: str) -> tuple[dict, list[dict]]:
+    """The demo scenario in realtime on perimeter-sim, each vehicle behind a fault proxy with ``radio``."""
+    s = from_mapping({})
+    d_home, a_home = sim_homes(s)
+    clock = ("--speedup", "1")
+    with sim_pair(_args("defender", d_home, *clock), _args("intruder", a_home, *clock)) as (d, a):
+        proxies = [fault_proxy(d.port, *radio), fault_proxy(a.port, *radio)]
+        result = play_on_links(
+            s, proxies[0].url, proxies[1].url, lockstep=False, log=lambda _m: None
+        ).to_json()
+        counters = [p.stop() for p in proxies]
+    assert result.get("error") is None, result.get("error")
+    return result, counters
+
+
+@pytest.mark.slow
+def test_the_demo_game_over_a_57600_baud_radio_per_vehicle_is_the_game_on_an_unlimited_link(fault_proxy):
+    free, _ = _demo_game(fault_proxy)
+    radio, counters = _demo_game(fault_proxy, "--baud", "57600")
+    assert radio["winner"] == free["winner"] and radio["terminal_event"] == free["terminal_event"]
+    assert radio["l_d_over_R"] == pytest.approx(free["l_d_over_R"], abs=0.02)
+    for c in counters:  # the whole run, start included: every 5 s window below 80 % of the radio each way
+        for way in ("up", "down"):
+            assert c[way]["overflowed"] == 0, c
+            assert c[way]["in_Bps_max"] < 0.8 * RATE_BPS, c
