@@ -226,7 +226,9 @@ def test_a_realtime_game_over_serial_ptys_at_57600_baud(pty_bridge):
     assert result["terminal_event"] in ("capture", "breach") and result["loop"]["ticks"] > 20
     # what the vehicles push beyond the game's streams was stopped once they were ready (realtime)
     stopped = [e["text"] for e in result["events"] if "streams the game does not read stopped" in e["text"]]
-    assert len(stopped) == 2 and all("GLOBAL_POSITION_INT" in t and "ATTITUDE," in t for t in stopped), stopped
+    assert len(stopped) == 2 and all("GLOBAL_POSITION_INT" in t and "ATTITUDE," in t for t in stopped), (
+        stopped
+    )
     assert not any("LOCAL_POSITION_NED" in t or "HEARTBEAT" in t for t in stopped), stopped
     for c in counters:
         for way in ("up", "down"):
