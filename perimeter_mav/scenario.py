@@ -56,6 +56,7 @@ class Scenario:
     center: tuple[float, float, float] = (-35.363261, 149.165230, 584.0)  # lat deg, lon deg, alt m AMSL
     fence_radius_m: float | None = None  # default 4 R (+ 5 m)
     fence_altitude_m: float | None = None  # default R + 5 m
+    fence_action: Literal["land", "rtl", "hold"] = "land"  # what the autopilot's own fence does on a breach
     setpoint_frame: Literal["local", "global"] = "local"
     limit_speed: bool = True  # carrot mode: cap the vehicles' speed parameters at the players' speeds
     ready_timeout_s: float = 120.0  # how long to wait for the autopilots to be ready to arm
@@ -171,7 +172,12 @@ _LAYOUT: dict[str, dict[str, str]] = {
         "on_vehicle_lost": "on_vehicle_lost",
         "separation_m": "separation_m",
     },
-    "site": {"center": "center", "fence_radius_m": "fence_radius_m", "fence_altitude_m": "fence_altitude_m"},
+    "site": {
+        "center": "center",
+        "fence_radius_m": "fence_radius_m",
+        "fence_altitude_m": "fence_altitude_m",
+        "fence_action": "fence_action",
+    },
 }
 #: the tables of a team scenario (perimeter_mav.team_scenario); a one-vs-one file has none of them
 TEAM_TABLES = ("defenders", "intruders", "teams", "assignment")
@@ -184,6 +190,7 @@ _CHOICES = {
     "setpoint_frame": ("local", "global"),
     "gcs_failsafe": ("off", "land", "rtl"),
     "on_vehicle_lost": ("continue", "abort"),
+    "fence_action": ("land", "rtl", "hold"),
 }
 
 

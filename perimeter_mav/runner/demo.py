@@ -16,6 +16,7 @@ from perimeter_mav.link.router import GcsRouter
 from perimeter_mav.link.tlog import LINK_DEFENDER_RX, LINK_INTRUDER_RX, TlogWriter
 from perimeter_mav.link.vehicle_link import LocalState, VehicleLink
 from perimeter_mav.records import GameResult
+from perimeter_mav.runner.abort import AbortAction
 from perimeter_mav.runner.game_runner import GameRunner
 from perimeter_mav.runner.mux import Attachment
 from perimeter_mav.runner.processes import SimPool, SimProcess, VehicleStart, sim_pair
@@ -84,6 +85,8 @@ def play_on_links(
     tlog: str | Path | None = None,
     gcs: str | None = None,
     firmware: tuple[FirmwareVehicle, FirmwareVehicle] | None = None,
+    preflight: bool = True,
+    on_abort: AbortAction = "hold",
 ) -> GameResult:
     """Connect to two vehicles and play the scenario; always returns a result.
 
@@ -93,6 +96,8 @@ def play_on_links(
     that endpoint and route its frames back (:class:`~perimeter_mav.link.router.GcsRouter`).
     ``firmware``: the two vehicles are real firmware on perimeter-sim's physics (the URLs are their
     firmware's): the game runs in lockstep through their physics processes' clock links.
+    ``preflight``: check the vehicles before arming (False: skipped, logged); ``on_abort``: what Ctrl-C /
+    SIGTERM does to the vehicles (a second Ctrl-C within 3 s lands them all).
     """
     warn_ = warn or log
     d = VehicleLink(defender_url, name="defender", signing_key=signing_key, sensor=sensors[0])
@@ -117,17 +122,9 @@ def play_on_links(
 
             timebase = firmware_timebase(firmware, clock_links)
         runner = GameRunner(
-            s,
-            d,
-            a,
-            lockstep=lockstep,
-            recorder=recorder,
-            log=log,
-            warn=warn,
-            center=center,
-            attachments=attachments,
-            timebase=timebase,
-        )
+            s, d, a, lockstep=lockstep, recorder=recorder, log=log, warn=warn, center=center,
+            attachments=attachments, timebase=timebase, preflight=preflight, on_abort=on_abort,
+        )  # fmt: skip
         result = runner.run()
         result.defender_url, result.intruder_url = defender_url, intruder_url
         if router is not None:
@@ -226,6 +223,7 @@ def run_sim_game(
     pool: SimPool | None = None,
     tlog: str | Path | None = None,
     gcs: str | None = None,
+    on_abort: AbortAction = "hold",
 ) -> GameResult:
     """Play the scenario on two perimeter-sim processes: fresh ones, or a ``pool``'s pair reset for it.
 
@@ -261,6 +259,7 @@ def run_sim_game(
             sensors=sensors,
             tlog=tlog,
             gcs=gcs,
+            on_abort=on_abort,
         )
         result.autopilot = {"defender": autopilot, "intruder": intruder_autopilot or autopilot}
         result.vehicles = {"defender": dp.ready_line, "intruder": ap.ready_line}
@@ -300,6 +299,7 @@ def run_sitl_game(
     gcs: str | None = None,
     physics: PhysicsOptions | None = None,
     airframes: FirmwareAirframes | None = None,
+    on_abort: AbortAction = "hold",
 ) -> GameResult:
     """Play the scenario on real SITL vehicles started from a build.
 
@@ -311,7 +311,9 @@ def run_sitl_game(
     """
     if physics is not None:
         assert airframes is not None, "perimeter-sim's physics needs the project's airframe files"
-        return _run_firmware_game(s, autopilot, sitl_dir, physics, airframes, recorder, log, warn, tlog, gcs)
+        return _run_firmware_game(
+            s, autopilot, sitl_dir, physics, airframes, recorder, log, warn, tlog, gcs, on_abort=on_abort
+        )
     d_home, a_home = start_homes(s)
     procs: list[SitlProcess] = []
     try:
@@ -332,6 +334,7 @@ def run_sitl_game(
             warn=warn,
             tlog=tlog,
             gcs=gcs,
+            on_abort=on_abort,
         )
         result.autopilot = {"defender": f"{autopilot} SITL", "intruder": f"{autopilot} SITL"}
         result.vehicles = {"defender": procs[0].ready_line, "intruder": procs[1].ready_line}
@@ -352,6 +355,7 @@ def _run_firmware_game(
     warn: Callable[[str], None] | None,
     tlog: str | Path | None,
     gcs: str | None,
+    on_abort: AbortAction = "hold",
 ) -> GameResult:
     """The game on real firmware over perimeter-sim's physics, in lockstep (see :func:`run_sitl_game`)."""
     from perimeter_mav.runner.firmware import VehicleSpec, start_firmware_vehicles, stop_all
@@ -373,7 +377,7 @@ def _run_firmware_game(
         )
         result = play_on_links(
             s, dv.url, av.url, lockstep=True, recorder=recorder, log=log, warn=warn, tlog=tlog, gcs=gcs,
-            firmware=(dv, av),
+            firmware=(dv, av), on_abort=on_abort,
         )  # fmt: skip
         name = f"{autopilot} SITL on perimeter-sim ({physics.fdm})"
         result.autopilot = {"defender": name, "intruder": name}

@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 
 from perimeter_mav.link.vehicle_link import VehicleLink
 from perimeter_mav.records import GameResult
+from perimeter_mav.runner.abort import AbortAction
 from perimeter_mav.runner.actuation import FenceError
 from perimeter_mav.runner.mux import Attachment
 from perimeter_mav.runner.session import SessionError
@@ -43,6 +44,8 @@ class GameRunner:
         center: tuple[float, float, float] | None = None,
         attachments: Sequence[Attachment] = (),
         timebase: TimebaseFactory | None = None,
+        preflight: bool = True,
+        on_abort: AbortAction = "hold",
     ) -> None:
         """Set up both players; nothing is sent before :meth:`run` (arguments as TeamRunner's)."""
         self.scenario = scenario
@@ -56,6 +59,8 @@ class GameRunner:
             center=center,
             attachments=attachments,
             timebase=timebase,
+            preflight=preflight,
+            on_abort=on_abort,
         )
 
     def run(self) -> GameResult:

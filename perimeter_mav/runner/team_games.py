@@ -22,6 +22,7 @@ from perimeter_mav.link.router import GcsRouter
 from perimeter_mav.link.tlog import LINK_DEFENDER_RX, LINK_INTRUDER_RX, TlogWriter
 from perimeter_mav.link.vehicle_link import VehicleLink
 from perimeter_mav.records import TeamResult
+from perimeter_mav.runner.abort import AbortAction
 from perimeter_mav.runner.demo import home_arg, sim_args
 from perimeter_mav.runner.mux import Attachment
 from perimeter_mav.runner.processes import (
@@ -72,12 +73,15 @@ def play_team_on_links(
     gcs: str | None = None,
     separation: SeparationRule | None = None,
     on_vehicle_lost: str | None = None,
+    preflight: bool = True,
+    on_abort: AbortAction = "hold",
 ) -> TeamResult:
     """Connect to every player's vehicle (``urls``: by the player's name) and play; always returns a result.
 
     ``tlog``: one .tlog of every frame of every link (the vehicles told apart by their system ids; the
     defenders' received frames marked link 0, the intruders' link 1); ``gcs``: every vehicle mirrored to one
-    ground station at that endpoint and its frames routed back.
+    ground station at that endpoint and its frames routed back. ``preflight``: check the vehicles before
+    arming (False: skipped, logged); ``on_abort``: what Ctrl-C / SIGTERM does to them.
     """
     warn_ = warn or log
     links: dict[str, VehicleLink] = {}
@@ -106,6 +110,8 @@ def play_team_on_links(
             attachments=attachments,
             separation=separation,
             on_vehicle_lost=on_vehicle_lost,
+            preflight=preflight,
+            on_abort=on_abort,
         )
         result = runner.play()
         if team_recorder is not None:
@@ -182,6 +188,7 @@ def run_team_sim_game(
     tlog: str | Path | None = None,
     gcs: str | None = None,
     on_vehicle_lost: str | None = None,
+    on_abort: AbortAction = "hold",
 ) -> TeamResult:
     """Play a team scenario on perimeter-sim (module docstring): fresh processes, or a ``pool``'s, reset."""
     processes = team_sim_processes(
@@ -208,6 +215,7 @@ def run_team_sim_game(
             tlog=tlog,
             gcs=gcs,
             on_vehicle_lost=on_vehicle_lost,
+            on_abort=on_abort,
         )
         return _with(result, {"autopilot": autopilot, "vehicles": [proc.ready_line for proc in procs]})
 
@@ -238,6 +246,7 @@ def run_team_sitl_game(
     tlog: str | Path | None = None,
     gcs: str | None = None,
     on_vehicle_lost: str | None = None,
+    on_abort: AbortAction = "hold",
 ) -> TeamResult:
     """Play a team scenario on real SITL, one instance per player, in realtime at ``speedup``.
 
@@ -283,7 +292,7 @@ def run_team_sitl_game(
         log(f"vehicles up: {len(procs)} {autopilot} SITL instances; waiting for them to boot")
         result = play_team_on_links(
             ts, urls, lockstep=False, team_recorder=team_recorder, log=log, warn=warn, tlog=tlog, gcs=gcs,
-            on_vehicle_lost=on_vehicle_lost,
+            on_vehicle_lost=on_vehicle_lost, on_abort=on_abort,
         )  # fmt: skip
         return _with(
             result,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -128,8 +129,9 @@ def team_result(
     events: Sequence[GameEvent],
     links: Mapping[str, LinkSummary],
     last: Mapping[str, Vec3 | None],
+    where: Mapping[str, Any] | None = None,
 ) -> TeamResult:
-    """The team record of a game on vehicles (module docstring)."""
+    """The team record of a game on vehicles (module docstring); ``where``: its keys beside (``preflight``)."""
     out = [] if outcome is None else [o for o in outcome.out if o is not None]
     latest = max(out, key=lambda o: o.record.t_s, default=None)
     end_event = (
@@ -164,6 +166,7 @@ def team_result(
         winner=winner if failure is None else None,
         l_d_over_R=l_d if failure is None else None,
         l_s_over_R=l_s if failure is None else None,
+        where=dict(where or {}),
     )
 
 
@@ -187,6 +190,7 @@ def duel_result(
         events=list(team.events),
         links=dict(team.links),
         team=team,
+        preflight=team.where.get("preflight"),
     )
     if outcome is not None and outcome.out[0] is not None:
         apply_outcome(result, s, outcome.out[0].record, outcome.base_records[0])
