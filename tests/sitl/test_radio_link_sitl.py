@@ -50,7 +50,7 @@ def _game(build, procs, fault_proxy, *radio: str) -> tuple[dict, list[dict]]:
     for p in reversed(procs):
         p.stop()
     procs.clear()
-    assert result.get("error") is None, result.get("error")
+    assert result.get("error") is None, (radio or "unlimited", result.get("error"), counters)
     return result, counters
 
 
