@@ -4,9 +4,10 @@ A telemetry radio carries some 5 kB/s each way (docs/radio-link.md) and every me
 sits between a state's arrival and the decision on it. :meth:`VehicleSession.request_streams
 <perimeter_mav.runner.session.VehicleSession.request_streams>` asks for what the game reads at the rates it
 needs; the autopilots push more by default (PX4's offboard link some 430 messages a second: ATTITUDE,
-ALTITUDE, ESTIMATOR_STATUS, ...). Once every vehicle is ready, :func:`trim_streams` stops each message the
-vehicle has sent so far (its :attr:`~perimeter_mav.link.telemetry_state.TelemetryState.rx_ids` census,
-ids the dialect does not know included) that the game does not read, with SET_MESSAGE_INTERVAL and an
+ALTITUDE, ESTIMATOR_STATUS, ...). Once every vehicle is ready, its preflight passed and its fence is up
+(they read the vehicle's own streams), :func:`trim_streams` stops each message the vehicle has sent so
+far (its :attr:`~perimeter_mav.link.telemetry_state.TelemetryState.rx_ids` census, ids the dialect does not
+know included) that the game does not read, with SET_MESSAGE_INTERVAL and an
 interval of -1 (MAVLink: -1 disables the message, 0 would restore its default rate); once more when they are
 at their start points, for what arming and take-off started (PX4 Rover's ESC_INFO, ESC_STATUS and
 SERVO_OUTPUT_RAW: 1.1 kB/s; ArduPilot's NAV_CONTROLLER_OUTPUT, POSITION_TARGET_*). The heartbeat and the

@@ -204,13 +204,13 @@ class TeamRunner:
             if self.run_preflight:
                 self.preflight_checks(not_ready=str(exc))  # what fails, in the preflight's lines
             raise
-        trim_streams(self.sessions)
         for session in self.sessions:
             session.frame = GameFrameMap(self.center, session.link.geo_origin())
             session.event(
                 f"ready; local origin at {np.round(session.frame.b, 3).tolist()} m in the game frame"
             )
         self.before_arming()
+        trim_streams(self.sessions)  # after the preflight and the fence: they see the vehicle's own streams
         approach = self._approach_points()
         defenders = [
             StartPlan(p.actuator, np.array(p.spec.start_g_m), takeoff_altitude_m=s.takeoff_altitude_m)
