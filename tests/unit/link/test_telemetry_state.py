@@ -196,3 +196,20 @@ def test_fence_breach_words_gps_and_fence_status_are_kept():
     px4.handle(v.heartbeat(autopilot=M.MAV_AUTOPILOT_PX4, custom_mode=6 << 16))
     px4.handle(v.msg(M.MAVLink_statustext_message(2, b"Geofence: approaching or outside geofence")))
     assert px4.fence_breach_text is not None
+
+
+def test_the_census_counts_the_vehicles_message_ids_those_the_dialect_lacks_included():
+    # which streams a vehicle pushes (runner.streams stops those the game does not read)
+    s, v, other = state(), Vehicle(1), Vehicle(7)
+    s.handle(v.heartbeat())
+    for t in range(3):
+        s.handle(v.position(100 * (t + 1)))
+    unknown_id = 60002  # PX4 pushes ids this dialect lacks (ESC_INFO in ardupilotmega's pymavlink)
+    body = bytes(range(1, 7))
+    frame = bytes(
+        (0xFD, len(body), 0, 0, 9, 1, 1, unknown_id & 0xFF, unknown_id >> 8 & 0xFF, unknown_id >> 16)
+    )
+    (odd,) = v.reader.parse_buffer(frame + body + b"\x00\x00")
+    s.handle(odd)
+    s.handle(other.position(50))  # another system's frames are not this vehicle's streams
+    assert s.rx_ids == {M.MAVLINK_MSG_ID_HEARTBEAT: 1, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 3, unknown_id: 1}
