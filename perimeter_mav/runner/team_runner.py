@@ -58,6 +58,7 @@ from perimeter_mav.runner.separation import SeparationRule
 from perimeter_mav.runner.session import SessionError, VehicleSession, wait_ready
 from perimeter_mav.runner.start import StartPlan, prepare_in_waves, transit
 from perimeter_mav.runner.stats import LoopStats, link_summary
+from perimeter_mav.runner.streams import trim_streams
 from perimeter_mav.runner.supervision import FENCE_BREACHED, SupervisionError
 from perimeter_mav.runner.team_loop import TeamGameLoop, TeamOutcome, TeamPlayer
 from perimeter_mav.runner.team_results import last_positions, team_result
@@ -216,6 +217,7 @@ class TeamRunner:
                 f"ready; local origin at {np.round(session.frame.b, 3).tolist()} m in the game frame"
             )
         self.before_arming()
+        trim_streams(self.sessions)  # after the preflight and the fence: they see the vehicle's own streams
         approach = self._approach_points()
         defenders = [
             StartPlan(p.actuator, np.array(p.spec.start_g_m), takeoff_altitude_m=s.takeoff_altitude_m)
@@ -239,6 +241,7 @@ class TeamRunner:
             tolerance_m=s.start_tolerance_m,
             timeout_s=s.start_timeout_s,
         )
+        trim_streams(self.sessions)  # what arming and take-off started
 
     def before_arming(self) -> None:
         """The preflight (unless skipped: logged), then the game's fence on every autopilot."""

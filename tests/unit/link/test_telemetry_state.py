@@ -206,3 +206,20 @@ def test_px4s_at_rest_bit_is_no_constant_position_fault():
     assert estimator_trusts_position(0x37F)
     assert not estimator_trusts_position(0x3FF | M.EKF_UNINITIALIZED, px4=True)  # PX4's GPS glitch bit
     assert not estimator_trusts_position(0x3EF, px4=True)  # no absolute horizontal position
+
+
+def test_the_census_counts_the_vehicles_message_ids_those_the_dialect_lacks_included():
+    # which streams a vehicle pushes (runner.streams stops those the game does not read)
+    s, v, other = state(), Vehicle(1), Vehicle(7)
+    s.handle(v.heartbeat())
+    for t in range(3):
+        s.handle(v.position(100 * (t + 1)))
+    unknown_id = 60002  # PX4 pushes ids this dialect lacks (ESC_INFO in ardupilotmega's pymavlink)
+    body = bytes(range(1, 7))
+    frame = bytes(
+        (0xFD, len(body), 0, 0, 9, 1, 1, unknown_id & 0xFF, unknown_id >> 8 & 0xFF, unknown_id >> 16)
+    )
+    (odd,) = v.reader.parse_buffer(frame + body + b"\x00\x00")
+    s.handle(odd)
+    s.handle(other.position(50))  # another system's frames are not this vehicle's streams
+    assert s.rx_ids == {M.MAVLINK_MSG_ID_HEARTBEAT: 1, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 3, unknown_id: 1}
