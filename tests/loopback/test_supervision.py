@@ -198,7 +198,8 @@ def test_not_ready_in_time_says_why_in_the_autopilots_words(tmp_path):
         _sim_args("intruder", a_home, "--lockstep"),
     ) as (d, a):
         result = play_on_links(s, d.url, a.url, lockstep=True, log=lambda _m: None).to_json()
-    assert result["terminal_event"] == "aborted"
+    # the preflight then says what fails (nothing armed); without it (--skip-preflight) the run is "aborted"
+    assert result["terminal_event"] == "preflight_failed"
     assert "not ready to arm after 40 s" in result["error"]
     assert "defender" in result["error"] and "PreArm: EKF3 still initialising" in result["error"]
     assert "intruder" not in result["error"].split(":", 1)[1]  # the intruder was ready
