@@ -151,6 +151,7 @@ class TeamRunner:
         self.preflight: PreflightReport | None = None
         self.on_abort: AbortAction = on_abort
         self.signals = AbortSignals(log=warn or log)
+        self._silent: set[str] = set()  # vehicles whose link was lost (nothing restored on them)
         self.stats = LoopStats()
         self.loop = TeamGameLoop(
             ts,
@@ -397,6 +398,8 @@ class TeamRunner:
                 self.events(str(exc), "error")
             except (LinkError, FenceError, SessionError) as exc:
                 failure = ("link_lost" if isinstance(exc, LinkLostError) else "aborted", str(exc))
+                if isinstance(exc, LinkLostError) and exc.vehicle is not None:
+                    self._silent.add(exc.vehicle)
                 self.events(str(exc), "error")
             finally:
                 self._wind_down([s for s in stop if self._in_hand(s)], action)
@@ -408,6 +411,23 @@ class TeamRunner:
     def _in_hand(self, session: VehicleSession) -> bool:
         """Still the runner's to hold: not a vehicle that left the game (lost, or a pilot has it)."""
         return all(p.lost is None for p in self.players if p.session is session)
+
+    def _answering(self, session: VehicleSession) -> bool:
+        """Worth restoring: not a vehicle whose link was lost (each parameter would wait out its retries).
+
+        Says what stays on one that is not (its game parameters and the game's fence).
+        """
+        lost = (
+            session.name in self._silent
+            or any(p.lost == "link_lost" for p in self.players if p.session is session)
+            or (not self.lockstep and not session.link_healthy)
+        )
+        if lost:
+            session.event(
+                "link lost: its game parameters and the game's fence stay on it (restore them by hand)",
+                "warning",
+            )
+        return not lost
 
     def _second_press_window(self) -> None:
         """After a Ctrl-C, the vehicles stopped: a second Ctrl-C may still come within SECOND_PRESS_S of it.
@@ -438,8 +458,9 @@ class TeamRunner:
             try:
                 stop_all(self.ticker, stop, action)
                 for session in self.sessions:
-                    session.restore_params()
-                    session.restore_fence()
+                    if self._answering(session):
+                        session.restore_params()
+                        session.restore_fence()
                 self._second_press_window()
             except LandAllNow:
                 self.events("second Ctrl-C: landing every vehicle at once", "warning")

@@ -252,6 +252,7 @@ def _demo_game(fault_proxy, *radio: str) -> tuple[dict, list[dict]]:
 
 
 @pytest.mark.slow
+@pytest.mark.extended  # two realtime demo games (76 s); the serial test below plays one over 57600 in the default run
 def test_the_demo_game_over_a_57600_baud_radio_per_vehicle_is_the_game_on_an_unlimited_link(fault_proxy):
     free, _ = _demo_game(fault_proxy)
     radio, counters = _demo_game(fault_proxy, "--baud", "57600")
