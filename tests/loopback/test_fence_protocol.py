@@ -86,6 +86,7 @@ def test_px4_drops_a_fence_without_home_and_says_so(start_sim, link_to):
     )
 
 
+@pytest.mark.extended  # 18 s of a lossy proxy; the round trip itself is in the default run above
 def test_fence_transaction_over_a_lossy_link(start_sim, link_to, fault_proxy):
     sp = start_sim("--speedup", "1", "--autopilot", "ardupilot")
     proxy = fault_proxy(sp.port, "--loss", "0.3", "--dup", "0.1", "--seed", "3")
