@@ -353,7 +353,7 @@ def _demo_team(args: argparse.Namespace, ts: TeamScenario) -> int:
     rec = _team_recorder(args)
     try:
         if args.sitl:
-            sitl_dir, speedup = _sitl_dir_and_speedup(args)
+            sitl_dir, speedup, _ = _sitl_args(args)  # (--physics refused above)
             print(f"{ts.name}: {n} v {m} on {args.sitl} SITL from {sitl_dir}, x{speedup:g}")
             result = run_team_sitl_game(
                 ts, autopilot=args.sitl, sitl_dir=sitl_dir, speedup=speedup, team_recorder=rec,
@@ -421,8 +421,8 @@ def _finish_team(args: argparse.Namespace, result: TeamResult) -> int:
     return 0 if result.error is None else 1
 
 
-def _sitl_dir_and_speedup(args: argparse.Namespace) -> tuple[str, float]:
-    """``--sitl-dir`` (or its environment variable) and ``--speedup`` of a game on real SITL."""
+def _sitl_args(args: argparse.Namespace) -> tuple[str, float, PhysicsOptions | None]:
+    """``--sitl-dir`` (or its environment variable), ``--speedup`` and ``--physics`` of a game on real SITL."""
     import os
 
     physics = _physics_options(args, args.command)  # its options' errors first
@@ -440,15 +440,14 @@ def _sitl_dir_and_speedup(args: argparse.Namespace) -> tuple[str, float]:
     speedup = 1.0 if args.speedup is None else args.speedup
     if not speedup > 0:
         raise CliError(f"perimeter-mav {args.command}: --speedup {speedup} must be > 0")
-    return sitl_dir, speedup
+    return sitl_dir, speedup, physics
 
 
 def _demo_sitl(args: argparse.Namespace, scenario: Scenario) -> int:
     """``demo --sitl ardupilot|px4 --sitl-dir PATH [--physics perimeter-sim]``: the demo on real SITL binaries."""
     from perimeter_mav.runner.demo import run_sitl_game
 
-    sitl_dir, speedup = _sitl_dir_and_speedup(args)
-    physics = _physics_options(args, "demo")
+    sitl_dir, speedup, physics = _sitl_args(args)
     airframes = None
     if physics is not None:
         from mission.firmware import firmware_airframes
