@@ -146,6 +146,31 @@ def test_play_against_running_realtime_vehicles(tmp_path):
     assert result["t_final_s"] - result["first_order"]["t_final_s"] < 4.0
 
 
+def _play_then_interrupt(
+    scenario: Path, d_url: str, a_url: str, out: Path, *, presses_s: tuple[float, ...]
+) -> tuple[str, str]:
+    """``play`` on the two vehicles; SIGINT after each of ``presses_s`` (s, the first from "game start")."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "perimeter_mav.cli", "play", str(scenario),
+         "--defender", d_url, "--intruder", a_url, "--json", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if "game start" in line or time.monotonic() > deadline:
+                break
+        for wait_s in presses_s:
+            time.sleep(wait_s)
+            os.killpg(proc.pid, signal.SIGINT)
+        return proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
 def test_ctrl_c_holds_both_vehicles_and_writes_the_result(tmp_path):
     path = tmp_path / "long.toml"
     path.write_text(
@@ -161,39 +186,7 @@ def test_ctrl_c_holds_both_vehicles_and_writes_the_result(tmp_path):
         ["--vehicle", "rover", "--sysid", "2", f"--home={a_home}", "--speedup", "2"],
     ) as (d, a):
         out = tmp_path / "int.json"
-        proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "perimeter_mav.cli",
-                "play",
-                str(path),
-                "--defender",
-                d.url,
-                "--intruder",
-                a.url,
-                "--json",
-                str(out),
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            cwd=REPO,
-            start_new_session=True,
-        )
-        try:
-            deadline = time.monotonic() + 120
-            assert proc.stdout is not None
-            for line in proc.stdout:
-                if "game start" in line or time.monotonic() > deadline:
-                    break
-            time.sleep(1.0)
-            os.killpg(proc.pid, signal.SIGINT)
-            stdout, stderr = proc.communicate(timeout=60)
-        finally:
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+        stdout, stderr = _play_then_interrupt(path, d.url, a.url, out, presses_s=(1.0,))
         result = json.loads(out.read_text())
         assert result["terminal_event"] == "interrupted", stdout + stderr
         assert "Traceback" not in stderr
@@ -216,25 +209,9 @@ def test_a_second_ctrl_c_after_the_vehicles_stopped_still_lands_them_and_the_res
         ["--vehicle", "rover", "--sysid", "2", f"--home={a_home}", "--speedup", "2"],
     ) as (d, a):
         out = tmp_path / "int.json"
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "perimeter_mav.cli", "play", str(REPO / "mission" / "demo.toml"),
-             "--defender", d.url, "--intruder", a.url, "--json", str(out)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, start_new_session=True,
-        )  # fmt: skip
-        try:
-            assert proc.stdout is not None
-            for line in proc.stdout:
-                if "game start" in line:
-                    break
-            time.sleep(1.0)
-            os.killpg(proc.pid, signal.SIGINT)
-            time.sleep(1.5)
-            os.killpg(proc.pid, signal.SIGINT)
-            stdout, stderr = proc.communicate(timeout=60)
-        finally:
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
+        stdout, stderr = _play_then_interrupt(
+            REPO / "mission" / "demo.toml", d.url, a.url, out, presses_s=(1.0, 1.5)
+        )
         assert "Traceback" not in stderr
         result = json.loads(out.read_text())
         assert result["terminal_event"] == "interrupted", stdout + stderr
