@@ -124,6 +124,11 @@ class TeamGameLoop:
         self.outcome = TeamOutcome([None] * m, [None] * n, opponents=view.opponents, switches=view.switches)
         self._targets: dict[str, FloatArray] = {}  # the last tick's commanded points, by player
         self._t0 = 0.0  # the game's start on the run's clock
+        self._players = defenders + intruders
+        #: a one-vs-one game's two strategies (its pair never changes: a lost vehicle ends the game)
+        self._duel_strategies = (
+            (self.defender_strategy(0, 0), self.intruder_strategy(0, 0)) if self.duel else None
+        )
 
     # ----------------------------------------------------------------- strategies
     def params(self, i: int, k: int) -> GameParams:
@@ -201,14 +206,18 @@ class TeamGameLoop:
             if self._judge(t, pd, pa_ground):
                 return self._end(t)
             t_decide = time.monotonic()
-            commands = self._decide(t, pd, pa_ground)
-            t_sent = self._send(pd, pa, commands)
+            pair = None  # the one-vs-one game's two commands
+            if self.duel:
+                pair = self._decide_duel(t, pd[0], pa_ground[0])
+                t_sent = self._send_duel(pd[0], pa[0], pair)
+            else:
+                t_sent = self._send(pd, pa, self._decide(t, pd, pa_ground))
             t_decided = time.monotonic()
             t_next = (
                 ticker.timebase.begin_next()
             )  # lockstep: the targets leave with the next period's advance
             self._measure(t_next if t_next is not None else t_sent, t_decide, t_decided)
-            self._record(t, pd, pa, commands)
+            self._record(t, pd, pa, pair)
             ticker.mux.flush_attachments()  # the tick's setpoints are out: now the .tlog / ground station
             stats.t_game_s = t
 
@@ -336,7 +345,6 @@ class TeamGameLoop:
                 v[2] = 0.0
             va.append(v)
         commands: dict[str, Command] = {}
-        duel_obs: Observation | None = None
         for i, p in enumerate(self.defenders):
             if not p.in_game:
                 continue
@@ -345,24 +353,34 @@ class TeamGameLoop:
                 commands[p.name] = Command(pd[i].copy(), np.zeros(3), None, None)  # nobody to play: hold
                 continue
             obs = Observation(t, pd[i], pa_ground[k], vd[i], va[k])
-            if self.duel:
-                duel_obs = obs  # the paper's cross feedback: both players decide on the same pair of states
             commands[p.name] = self.defender_strategy(i, k).decide(obs)
         for k, p in enumerate(self.intruders):
             if not p.in_game:
                 continue
             j = opponent[k]
-            if duel_obs is not None:
-                obs = duel_obs
-            elif j is not None and self.defenders[j].in_game:
+            if j is not None and self.defenders[j].in_game:
                 obs = Observation(t, pd[j], pa_ground[k], vd[j], va[k])
             else:
                 j = None
                 obs = Observation(t, TOP_OF_DOME * self.ts.R_m, pa_ground[k], None, va[k])
             commands[p.name] = self.intruder_strategy(k, j).decide(obs)
-        if not self.duel:
-            self._deconflict(pd, commands)
+        self._deconflict(pd, commands)
         return commands
+
+    def _decide_duel(self, t: float, pd: FloatArray, pa_ground: FloatArray) -> tuple[Command, Command]:
+        """The one-vs-one game's two commands: :meth:`_decide` for one pair, without its bookkeeping.
+
+        The paper's cross feedback: both players decide on the same pair of states.
+        """
+        if self.view.guaranteed_pairs is None:
+            self._assign(t, [pd], [pa_ground])  # (the matching at t = 0, for the result; nothing to assign)
+        assert self._duel_strategies is not None
+        defender, intruder = self._duel_strategies
+        va = self.intruders[0].session.vel_g()
+        if va is not None:
+            va[2] = 0.0
+        obs = Observation(t, pd, pa_ground, self.defenders[0].session.vel_g(), va)
+        return defender.decide(obs), intruder.decide(obs)
 
     def _deconflict(self, pd: list[FloatArray], commands: dict[str, Command]) -> None:
         """The defenders' commanded velocities kept apart (the separation rule); the closest pair noted.
@@ -405,7 +423,7 @@ class TeamGameLoop:
     def _send(self, pd: list[FloatArray], pa: list[FloatArray], commands: dict[str, Command]) -> float:
         """Every command shaped and sent (all fence-checked first); the time the last one left."""
         shaped = []
-        for p, pos in zip(self.defenders + self.intruders, pd + pa, strict=True):
+        for p, pos in zip(self._players, pd + pa, strict=True):
             cmd = commands.get(p.name)
             if cmd is not None:
                 shaped.append((p.actuator, cmd, pos, p.actuator.surface.target(cmd)))
@@ -426,11 +444,27 @@ class TeamGameLoop:
             self._targets = {act.name: target for act, _, _, target in shaped}
         return t_sent
 
+    def _send_duel(self, pd: FloatArray, pa: FloatArray, commands: tuple[Command, Command]) -> float:
+        """:meth:`_send` for the one-vs-one game's two commands (both fence-checked first); the send time."""
+        d, a = self.defenders[0].actuator, self.intruders[0].actuator
+        dcmd, acmd = commands
+        d_target, a_target = d.surface.target(dcmd), a.surface.target(acmd)
+        if self.recorder is not None:
+            self._targets = {d.name: d_target, a.name: a_target}
+        if self.ts.base.command_mode == "velocity":
+            d_vel, a_vel = d.surface.velocity(dcmd, pd), a.surface.velocity(acmd, pa)
+            d.check_fence(d_target)
+            a.check_fence(a_target)
+            d.send_game_velocity(pd, d_vel, dcmd.vel_g_mps)
+            return a.send_game_velocity(pa, a_vel, acmd.vel_g_mps)
+        d.send_setpoint(d_target)
+        return a.send_setpoint(a_target)
+
     # ----------------------------------------------------------------- measuring
     def _measure(self, t_sent: float, t_decide: float, t_decided: float) -> None:
         """One tick's latency, its parts, and the players' state ages."""
         st = self.stats
-        playing = [p for p in self.defenders + self.intruders if p.in_game]
+        playing = [p for p in self._players if p.in_game]
         newer = max(p.session.link.local.rx_mono_s for p in playing if p.session.link.local is not None)
         st.ticks += 1
         st.latency_us.append((t_sent - newer) * 1e6)
@@ -444,10 +478,10 @@ class TeamGameLoop:
         st.lockstep_repeats = timebase.repeats
 
     def _record(
-        self, t: float, pd: list[FloatArray], pa: list[FloatArray], commands: dict[str, Command]
+        self, t: float, pd: list[FloatArray], pa: list[FloatArray], pair: tuple[Command, Command] | None
     ) -> None:
-        if self.recorder is not None and self.duel:
-            self._record_duel(t, pd[0], pa[0], commands)
+        if self.recorder is not None and pair is not None:
+            self._record_duel(t, pd[0], pa[0], pair)
         if self.team_recorder is not None:
             out = self.outcome.out
             events = tuple("" if o is None else o.record.event for o in out)
@@ -466,11 +500,11 @@ class TeamGameLoop:
                 )
             )
 
-    def _record_duel(self, t: float, pd: FloatArray, pa: FloatArray, commands: dict[str, Command]) -> None:
+    def _record_duel(self, t: float, pd: FloatArray, pa: FloatArray, pair: tuple[Command, Command]) -> None:
         """A one-vs-one tick as the one-vs-one recorder draws it."""
         assert self.recorder is not None
         dp, ap = self.defenders[0], self.intruders[0]
-        dcmd, acmd = commands[dp.name], commands[ap.name]
+        dcmd, acmd = pair
         self.recorder.tick(
             TickRecord(
                 t_s=t,
