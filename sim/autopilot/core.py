@@ -387,6 +387,8 @@ class Autopilot:
         n = 1
         if fold_max > 0 and getattr(self.model, "composable_steps", False):
             n += self._foldable(st, fold_max)
+            if n > 1 and self.geofence.active(self.failsafe_params().fence):
+                self.geofence.skip_checks(range(self.tick_index + 1, self.tick_index + n))
         self._state = None
         self.model.step(self.tick_s * n)
         self._state = None
@@ -397,10 +399,10 @@ class Autopilot:
         """How many of the next ``limit`` ticks this tick's model call may take along (see :meth:`step`).
 
         Each tick is checked as :meth:`step` would run it: flying in the guided mode (armed, no take-off or
-        landing phase, no new reference, nothing queued to say, the estimator ready), no geofence check or end
-        of a PX4 failsafe hold among them and no avoidance within reach (fence.py), the ground out of reach
-        (multicopter), no setpoint-loss or
-        guided-target timeout, and no GCS failsafe change (no telemetry due: the caller's ``limit``).
+        landing phase, no new reference, nothing queued to say, the estimator ready), no geofence check that
+        could act or end of a PX4 failsafe hold among them and no avoidance within reach (fence.py), the
+        ground out of reach (multicopter), no setpoint-loss or guided-target timeout, and no GCS failsafe
+        change (no telemetry due: the caller's ``limit``).
         """
         if (
             not self.armed
@@ -415,7 +417,8 @@ class Autopilot:
         cfg = self.failsafe_params()
         fence_quiet_s = math.inf
         if self.geofence.active(cfg.fence):
-            # the fence is checked at the stack's rate, not every tick: fold up to its next check
+            # the fence is checked at the stack's rate: fold up to its next check, or past it when nothing is
+            # within reach
             fence_quiet_s = self.geofence.quiet_until_s(st, cfg.fence, limit * self.tick_s)
         if self.kind == "quad":
             if self.landed or self.ground_contact_s != 0.0:

@@ -31,6 +31,9 @@ if TYPE_CHECKING:
     from sim.autopilot.core import Autopilot
 
 AVOID_DECEL_MPS2 = 1.0  # avoidance: the outward speed allowed at distance d is sqrt(2 a d)
+# Folding (lockstep): the largest acceleration either vehicle kind reaches (4 g, as core.py's fall bound), so
+# that a vehicle at speed v is within (v + a h) h of where it is after h seconds.
+REACH_ACCEL_MPS2 = 40.0
 CIRCLES = (mav.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION)
 FENCE_COMMANDS = (
     *CIRCLES,
@@ -192,18 +195,46 @@ class Geofence:
     def quiet_until_s(self, st: VehicleState | Kinematics, cfg: FenceConfig, horizon_s: float) -> float:
         """Until when (sim time) this tick's fence logic would do nothing, for the lockstep folding.
 
-        The next check, the end of a PX4 hold, and avoidance that cannot act within ``horizon_s`` (-inf: it
-        may now).
+        -inf when avoidance may act within ``horizon_s``; else the end of a PX4 hold, or the next check
+        unless that check and every one after it within ``horizon_s`` provably finds nothing to do (no
+        breach within reach, none to clear): then +inf, the caller folding no further than ``horizon_s``, and
+        the checks it folded are kept on schedule by :meth:`skip_checks`.
         """
-        until = self.next_check_s
-        if self.pending is not None:
-            until = min(until, self.pending[1])
         if cfg.avoid and not self._avoidance_idle(st, cfg, horizon_s):
             return -math.inf
-        return until
+        if self.pending is not None:
+            return min(self.next_check_s, self.pending[1])
+        if self.autopilot.fence_breached or not self._inside_within(st, cfg, horizon_s):
+            return self.next_check_s
+        return math.inf
+
+    def skip_checks(self, ticks: range) -> None:
+        """The checks of folded ``ticks`` (tick indices) that found nothing: only their schedule, as ticked."""
+        ap = self.autopilot
+        period = ap.flavour.fence_check_period_s
+        for i in ticks:
+            t = i * ap.tick_s  # as t_s reads at that tick
+            if t + 1e-9 >= self.next_check_s:
+                self.next_check_s = t + period
+
+    def _inside_within(self, st: VehicleState | Kinematics, cfg: FenceConfig, horizon_s: float) -> bool:
+        """Every point the vehicle can reach within ``horizon_s`` is inside every fence (a bound, as avoidance's)."""
+        v = st.vel_ned_mps
+        reach = (math.hypot(float(v[0]), float(v[1]), float(v[2])) + REACH_ACCEL_MPS2 * horizon_s) * horizon_s
+        n, e, d = float(st.pos_ned_m[0]), float(st.pos_ned_m[1]), float(st.pos_ned_m[2])
+        if cfg.enabled and cfg.alt_max_m > 0 and -d + reach >= cfg.alt_max_m:
+            return False
+        if cfg.enabled and cfg.radius_m > 0 and math.hypot(n, e) + reach >= cfg.radius_m:
+            return False
+        if self.has_items(cfg):
+            for c in self.circles:
+                r = math.hypot(n - c.north_m, e - c.east_m)
+                if (r + reach >= c.radius_m) if c.inclusion else (r - reach <= c.radius_m):
+                    return False
+        return True
 
     def _avoidance_idle(self, st: VehicleState | Kinematics, cfg: FenceConfig, horizon_s: float) -> bool:
-        """Avoidance would not limit the target within ``horizon_s`` (a bound: at most 40 m/s^2 of speed-up)."""
+        """Avoidance would not limit the target within ``horizon_s`` (a bound: at most REACH_ACCEL_MPS2)."""
         ap = self.autopilot
         if self.mitigating:
             return False
@@ -215,7 +246,7 @@ class Geofence:
             circles.append(Circle(0.0, 0.0, cfg.radius_m, True))
         n, e = float(st.pos_ned_m[0]), float(st.pos_ned_m[1])
         v = st.vel_ned_mps
-        travel = (math.hypot(float(v[0]), float(v[1])) + 40.0 * horizon_s) * horizon_s
+        travel = (math.hypot(float(v[0]), float(v[1])) + REACH_ACCEL_MPS2 * horizon_s) * horizon_s
         tv = target.ref.vel_ned_mps
         speed = math.hypot(float(tv[0]), float(tv[1]))
         for c in circles:
