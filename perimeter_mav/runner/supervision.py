@@ -55,6 +55,8 @@ class Supervisor:
         # the heartbeat each vehicle last passed with (the runner checks every tick, heartbeats come at a
         # few Hz: the same heartbeat against the same expectation passes again); any expect() forgets it
         self._passed: dict[str, Heartbeat] = {}
+        # the fence reports (frozen records: a new one per message) each vehicle last showed no breach with
+        self._fence_quiet: dict[str, tuple[object, object, object]] = {}
 
     def watch(self, role: str, link: VehicleLink) -> None:
         """Start watching ``link`` as ``role`` (nothing is expected until :meth:`expect`)."""
@@ -81,18 +83,21 @@ class Supervisor:
         """From now on, a fence breach the autopilot reports ends the run (``fence_breached``)."""
         e = self._expect.setdefault(role, Expectation())
         e.fence_since_s = self._links[role].clock()
+        self._fence_quiet.pop(role, None)
 
     def release(self, role: str | None = None) -> None:
         """Stop watching ``role`` (all vehicles with None): the runner is handing them back."""
         for r in [role] if role is not None else list(self._expect):
             self._expect[r] = Expectation()
             self._passed.pop(r, None)
+            self._fence_quiet.pop(r, None)
 
     def forget(self, role: str) -> None:
         """Stop watching ``role`` for good (its vehicle left the run)."""
         self._links.pop(role, None)
         self._expect.pop(role, None)
         self._passed.pop(role, None)
+        self._fence_quiet.pop(role, None)
 
     def check(self) -> None:
         """Raise :class:`SupervisionError` for the first vehicle that is not as expected."""
@@ -102,14 +107,18 @@ class Supervisor:
             if e is None:
                 continue
             if e.fence_since_s < math.inf:
-                words = fence_breach_words(link, e.fence_since_s)
-                if words is not None:
-                    raise SupervisionError(
-                        FENCE_BREACHED,
-                        role,
-                        f"{role}: the autopilot reports a fence breach: {words} (mode {link.mode_name}); "
-                        "its own fence action has it, the runner leaves it alone",
-                    )
+                said, fs, ss = reports = (link.fence_breach_text, link.fence_status, link.sys_status)
+                quiet = self._fence_quiet.get(role)
+                if quiet is None or quiet[0] is not said or quiet[1] is not fs or quiet[2] is not ss:
+                    words = fence_breach_words(link, e.fence_since_s)  # (a function of these reports)
+                    if words is not None:
+                        raise SupervisionError(
+                            FENCE_BREACHED,
+                            role,
+                            f"{role}: the autopilot reports a fence breach: {words} (mode {link.mode_name}); "
+                            "its own fence action has it, the runner leaves it alone",
+                        )
+                    self._fence_quiet[role] = reports
             hb = link.heartbeat
             if hb is None or passed.get(role) is hb:
                 continue

@@ -125,6 +125,7 @@ class TeamGameLoop:
         self._targets: dict[str, FloatArray] = {}  # the last tick's commanded points, by player
         self._t0 = 0.0  # the game's start on the run's clock
         self._players = defenders + intruders
+        self._velocity_commands = self.ts.base.command_mode == "velocity"
         #: a one-vs-one game's two strategies (its pair never changes: a lost vehicle ends the game)
         self._duel_strategies = (
             (self.defender_strategy(0, 0), self.intruder_strategy(0, 0)) if self.duel else None
@@ -428,7 +429,7 @@ class TeamGameLoop:
             if cmd is not None:
                 shaped.append((p.actuator, cmd, pos, p.actuator.surface.target(cmd)))
         t_sent = time.monotonic()
-        if self.ts.base.command_mode == "velocity":
+        if self._velocity_commands:
             # Velocity setpoints at the players' speeds toward their segment ends, plus a proportional
             # pull back onto the hemisphere (defenders) or the ground / flight level (intruders): the
             # speed is the scenario's, whatever the vehicle's position-controller gains.
@@ -451,7 +452,7 @@ class TeamGameLoop:
         d_target, a_target = d.surface.target(dcmd), a.surface.target(acmd)
         if self.recorder is not None:
             self._targets = {d.name: d_target, a.name: a_target}
-        if self.ts.base.command_mode == "velocity":
+        if self._velocity_commands:
             d_vel, a_vel = d.surface.velocity(dcmd, pd), a.surface.velocity(acmd, pa)
             d.check_fence(d_target)
             a.check_fence(a_target)

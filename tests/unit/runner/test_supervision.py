@@ -125,3 +125,37 @@ def test_a_fence_status_breach_names_a_fence_text_never_an_unrelated_one(
     with pytest.raises(SupervisionError) as err:
         sup.check()
     assert '"Fence breach: boundary"' in str(err.value)
+
+
+@pytest.mark.parametrize("report", ["fence_status", "sys_status", "text"])
+def test_a_quiet_fence_is_checked_again_when_a_new_report_arrives(
+    report: str, link_and_vehicle: tuple[VehicleLink, _Vehicle]
+) -> None:
+    # the supervisor remembers the fence reports it found quiet (it checks every tick): a new one of each
+    # kind must be read again, and one that is still quiet passes
+    link, vehicle = link_and_vehicle
+    sup = _flying_in_guided(link, vehicle)
+    sup.watch_fence("defender")
+    fence_bit = M.MAV_SYS_STATUS_GEOFENCE
+
+    def sys_status(healthy: bool) -> object:
+        health = fence_bit if healthy else 0
+        return M.MAVLink_sys_status_message(
+            fence_bit, fence_bit, health, 500, 12000, -1, -1, 0, 0, 0, 0, 0, 0
+        )
+
+    vehicle.send(link, M.MAVLink_fence_status_message(0, 0, M.FENCE_BREACH_NONE, 0, 0))
+    vehicle.send(link, sys_status(True))
+    sup.check()
+    sup.check()  # the same quiet reports pass again
+    vehicle.send(link, M.MAVLink_fence_status_message(0, 0, M.FENCE_BREACH_NONE, 0, 0))
+    sup.check()  # a new one that is still quiet passes too
+    if report == "fence_status":
+        vehicle.send(link, M.MAVLink_fence_status_message(1, 1, M.FENCE_BREACH_BOUNDARY, 1000, 0))
+    elif report == "sys_status":
+        vehicle.send(link, sys_status(False))
+    else:
+        vehicle.send(link, M.MAVLink_statustext_message(M.MAV_SEVERITY_NOTICE, b"Polygon fence breached"))
+    with pytest.raises(SupervisionError) as err:
+        sup.check()
+    assert err.value.event == FENCE_BREACHED
