@@ -52,6 +52,10 @@ class TeamVerdict:
     over: bool  # every intruder is out (or the one-vs-one game ended at the base)
 
 
+#: the verdict of almost every tick: nothing happened, the game goes on
+QUIET = TeamVerdict((), (), False)
+
+
 class TeamJudge:
     """The end of each intruder's game (see the module docstring)."""
 
@@ -84,6 +88,9 @@ class TeamJudge:
         """
         s = self.s
         pd, pa = defender_pos_g_m, intruder_ground_g_m
+        if t < s.max_game_time_s and self._quiet(pd, pa, defender_in):
+            self._prev = (t, pd, pa)
+            return QUIET
         outs: list[IntruderOut] = []
         for k in range(self.n_intruders):
             if not self.intruder_in[k]:
@@ -120,6 +127,29 @@ class TeamJudge:
         if not over:
             self._prev = (t, pd, pa)
         return TeamVerdict(tuple(outs), tuple(based), over)
+
+    def _quiet(
+        self, pd: Sequence[FloatArray], pa: Sequence[FloatArray], defender_in: Sequence[bool] | None
+    ) -> bool:
+        """Nothing can happen this tick (the loop's common case, judged cheaply).
+
+        An intruder still plays, every one that does is outside R, every defender that plays is above the
+        base tolerance (so none can capture or reach the base); the caller checks the time limit.
+        """
+        R = self.s.R_m
+        playing = False
+        for k, inside in enumerate(self.intruder_in):
+            if inside:
+                if math.hypot(float(pa[k][0]), float(pa[k][1])) <= R:
+                    return False
+                playing = True
+        if not playing:
+            return False
+        tol = self.s.base_tolerance_m
+        for i in range(self.n_defenders):
+            if (defender_in is None or defender_in[i]) and float(pd[i][2]) <= tol:
+                return False
+        return True
 
     def _hit(
         self,

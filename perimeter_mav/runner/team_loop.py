@@ -38,7 +38,7 @@ from perimeter_mav.runner.separation import SeparationRule, capturing, deconflic
 from perimeter_mav.runner.session import VehicleSession
 from perimeter_mav.runner.stats import LoopStats
 from perimeter_mav.runner.supervision import FENCE_BREACHED, SupervisionError
-from perimeter_mav.runner.team_judge import IntruderOut, TeamJudge
+from perimeter_mav.runner.team_judge import QUIET, IntruderOut, TeamJudge
 from perimeter_mav.runner.ticker import EventLog, Ticker
 from perimeter_mav.strategy import Command, GameParams, Observation, Strategy, make_strategy
 from perimeter_mav.team_scenario import PlayerSpec, TeamScenario
@@ -287,6 +287,8 @@ class TeamGameLoop:
             defender_in=None if self.duel else [p.in_game for p in self.defenders],
             can_capture=None if self.duel else self.view.can_capture,
         )
+        if verdict is QUIET:  # (an intruder still plays: the judge's and the players' in_game agree)
+            return False
         for i, rec in verdict.based:
             self.outcome.base_records[i] = rec
             self.events(f"{self.defenders[i].name} reached the base at t = {rec.t_s:.2f} s")
