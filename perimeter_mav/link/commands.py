@@ -39,16 +39,23 @@ class CommandLink(VehicleConnection):
     #: called while waiting for an answer (COMMAND_ACK, PARAM_VALUE); keeps setpoint streams alive in
     #: realtime, and must never advance a lockstep vehicle's time (commands are answered without it)
     keepalive: Callable[[], None] | None = None
+    #: the clock an answer's wait is timed by (None: the link's own, the wall clock). Real firmware in
+    #: lockstep answers only as its time passes (each ``keepalive`` one period): its waits go by the
+    #: vehicles' time, so that a request left unanswered waits the same periods in every run
+    answer_clock: Callable[[], float] | None = None
 
     def _wait_answer(self, timeout_s: float, done: Callable[[], _T | None]) -> _T | None:
         """Pump (and keep streams alive) until ``done()`` returns something or ``timeout_s`` passes."""
-        deadline = self.clock() + timeout_s
+        clock = self.answer_clock or self.clock
+        deadline = clock() + timeout_s
+        # (on the vehicles' time: a backstop on the wall clock, should their time stand still)
+        wall_deadline = self.clock() + max(10.0 * timeout_s, 10.0) if self.answer_clock else math.inf
         while True:
             value = done()
             if value is not None:
                 return value
-            left = deadline - self.clock()
-            if left <= 0:
+            left = deadline - clock()
+            if left <= 0 or self.clock() >= wall_deadline:
                 return None
             if self.keepalive is not None:
                 self.keepalive()

@@ -61,6 +61,7 @@ class Ticker:
             if self.timebase.commands_take_time:
                 for link in self.links:
                     link.keepalive = self.keepalive_stepping
+                    link.answer_clock = self._sim_time_s  # an unanswered request: the same periods every run
         elif lockstep:
             self.timebase = LockstepTimebase(self.links, self.mux, period_s)
         else:
@@ -72,6 +73,9 @@ class Ticker:
     @property
     def sim_time_s(self) -> float:
         """The run's time (sim time in lockstep, the loop's clock in realtime)."""
+        return self.timebase.sim_time_s
+
+    def _sim_time_s(self) -> float:
         return self.timebase.sim_time_s
 
     def sync(self) -> None:
