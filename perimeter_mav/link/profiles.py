@@ -408,7 +408,7 @@ ARDUPILOT_ROVER = AutopilotProfile(
     slow_streams=_SLOW_COMMON,
     fence=_AP_ROVER_FENCE,
     failsafes=_AP_ROVER_FAILSAFES,
-    hdop_limit_param="GPS_HDOP_GOOD",
+    hdop_limit_param=None,  # ArduRover has no GPS_HDOP_GOOD (its arming check: a fixed 2.5)
     battery_low_params=("BATT_LOW_VOLT",),
     battery_pct_counted="BATT_CAPACITY",
 )

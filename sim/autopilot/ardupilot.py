@@ -80,7 +80,6 @@ _COMMON = (
         "BATT_CAPACITY", 3300, True, 0, 1000000, doc="battery capacity, mAh (remaining % counts from it)"
     ),
     ParamSpec("BATT_FS_LOW_ACT", 0, True, 0, 7, doc="low-battery failsafe action: 0 none, 1 land, 2 RTL"),
-    ParamSpec("GPS_HDOP_GOOD", 140, True, 100, 900, doc="pre-arm HDOP limit x 100"),
     ParamSpec("SIM_GPS1_ENABLE", 1, True, 0, 1, doc="the simulated GPS on (0: no fix, 3 satellites)"),
     ParamSpec("SIM_GPS1_NUMSATS", 14, True, 0, 50, doc="satellites the simulated GPS sees"),
     ParamSpec("SIM_GPS1_HDOP", 0.7, False, 0.1, 100, doc="perimeter-sim: the simulated GPS's HDOP"),
@@ -104,6 +103,8 @@ COPTER_PARAMS = (
     ParamSpec("RTL_ALT", 1500.0, False, 200, 300000, doc="RTL altitude above home, cm"),
     ParamSpec("LAND_SPEED", 50.0, False, 30, 200, doc="final descent speed, cm/s"),
     ParamSpec("DISARM_DELAY", 10, True, 0, 127, doc="auto-disarm delay when landed, s (0 off)"),
+    # (Copter's: ArduRover has no GPS_HDOP_GOOD, its arming check holds HDOP to a fixed 2.5)
+    ParamSpec("GPS_HDOP_GOOD", 140, True, 100, 900, doc="pre-arm HDOP limit x 100"),
 )
 ROVER_PARAMS = (
     *_COMMON,
