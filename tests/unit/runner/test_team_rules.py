@@ -16,7 +16,7 @@ import pytest
 
 from perimeter_mav.records import TeamResult
 from perimeter_mav.runner.team_games import team_homes
-from perimeter_mav.runner.team_runner import TeamRunner
+from perimeter_mav.runner.team_runner import FLOOR_OF_BASE_TOLERANCE, TeamRunner
 from perimeter_mav.team_scenario import TeamScenario, team_from_mapping
 
 from .fakelink import FakeLink, Faults
@@ -181,3 +181,50 @@ def test_one_v_one_from_a_team_file_is_the_one_vs_one_game():
         fa.close()
     assert g.result.t_final_s == duel.t_final_s and g.result.l_d_over_R == duel.l_d_over_R
     assert g.result.winner == duel.winner == "intruder"
+
+
+def test_a_defender_captures_plays_on_above_the_floor_and_captures_again():
+    # one fast defender, two slow intruders on its side: it takes the one the matching gives it at the base,
+    # plays on (never lower than its floor, so its autopilot does not land it) and takes the other there too
+    data = {
+        **BASE,
+        "defender": {"speed_mps": 1.5, "takeoff_altitude_m": 2.0},
+        "intruder": {"speed_mps": 0.3},
+        "defenders": [{"name": "d1", "start_g_m": [10 * math.cos(0.6), 0.0, 10 * math.sin(0.6)]}],
+        "intruders": [
+            {"name": "a1", "start_g_m": [14 * math.cos(0.2), 14 * math.sin(0.2), 0.0]},
+            {"name": "a2", "start_g_m": [22 * math.cos(-0.6), 22 * math.sin(-0.6), 0.0]},
+        ],
+    }
+    ts = team_from_mapping(data, source="<test>")
+    altitudes: list[tuple[float, float]] = []
+    homes = team_homes(ts)
+    links = {
+        p.name: FakeLink(p.name, kind="copter" if p.role == "defender" else "rover", home=homes[p.name], sysid=i + 1)
+        for i, p in enumerate(ts.players)
+    }  # fmt: skip
+    try:
+        runner = TeamRunner(ts, links, lockstep=True, log=lambda _m: None)
+        original = runner.loop._record
+
+        def record(t, pd, pa, commands):  # the defender's height over the game
+            altitudes.append((t, float(pd[0][2])))
+            original(t, pd, pa, commands)
+
+        runner.loop._record = record
+        r = runner.play()
+    finally:
+        for link in links.values():
+            link.close()
+    assert r.error is None, r.error
+    a1, a2 = r.player("a1"), r.player("a2")
+    assert a1.terminal_event == a2.terminal_event == "capture"
+    assert a1.captured_by == a2.captured_by == "d1"
+    assert r.captures == 2 and r.breaches == 0
+    assert r.first_order is not None and r.first_order.captures == 2  # as the first-order team game says
+    first, second = sorted((a1.t_s, a2.t_s))
+    assert second > first + 2.0  # one after the other
+    # after the first capture it played on above the ground (its floor), until the second
+    between = [z for t, z in altitudes if first + 1.0 < t < second]
+    floor_m = FLOOR_OF_BASE_TOLERANCE * ts.base.base_tolerance_m
+    assert between and min(between) > 0.8 * floor_m, (min(between), floor_m)
