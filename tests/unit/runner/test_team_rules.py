@@ -9,6 +9,7 @@ teams end to end on perimeter-sim.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,9 @@ def team(defenders, intruders, **control):
     return team_from_mapping(data, source="<test>")
 
 
+TickObserver = Callable[[float, list[np.ndarray]], None]
+
+
 @dataclass
 class Played:
     result: TeamResult
@@ -52,7 +56,10 @@ class Played:
     closest_m: float
 
 
-def play(ts: TeamScenario, faults: dict[str, Faults] | None = None) -> Played:
+def play(
+    ts: TeamScenario, faults: dict[str, Faults] | None = None, on_tick: TickObserver | None = None
+) -> Played:
+    """Play ``ts`` on fake links; ``on_tick(t_s, defenders' positions in G)`` sees every recorded tick."""
     homes = team_homes(ts)
     links = {
         p.name: FakeLink(p.name, kind="copter" if p.role == "defender" else "rover", home=homes[p.name], sysid=i + 1,
@@ -69,6 +76,8 @@ def play(ts: TeamScenario, faults: dict[str, Faults] | None = None) -> Played:
             for a in range(len(playing)):
                 for b in range(a + 1, len(playing)):
                     closest[0] = min(closest[0], float(np.linalg.norm(playing[a] - playing[b])))
+            if on_tick is not None:
+                on_tick(t, pd)
             original(t, pd, pa, commands)
 
         runner.loop._record = record
@@ -198,24 +207,8 @@ def test_a_defender_captures_plays_on_above_the_floor_and_captures_again():
     }
     ts = team_from_mapping(data, source="<test>")
     altitudes: list[tuple[float, float]] = []
-    homes = team_homes(ts)
-    links = {
-        p.name: FakeLink(p.name, kind="copter" if p.role == "defender" else "rover", home=homes[p.name], sysid=i + 1)
-        for i, p in enumerate(ts.players)
-    }  # fmt: skip
-    try:
-        runner = TeamRunner(ts, links, lockstep=True, log=lambda _m: None)
-        original = runner.loop._record
-
-        def record(t, pd, pa, commands):  # the defender's height over the game
-            altitudes.append((t, float(pd[0][2])))
-            original(t, pd, pa, commands)
-
-        runner.loop._record = record
-        r = runner.play()
-    finally:
-        for link in links.values():
-            link.close()
+    heights = lambda t, pd: altitudes.append((t, float(pd[0][2])))  # noqa: E731 -- the defender's height
+    r = play(ts, on_tick=heights).result
     assert r.error is None, r.error
     a1, a2 = r.player("a1"), r.player("a2")
     assert a1.terminal_event == a2.terminal_event == "capture"
