@@ -58,6 +58,8 @@ ORIGIN_ASK_EVERY_S = 2.0  # readiness wait: the EKF origin asked for again this 
 READY_HOLD_S = 1.0  # every vehicle ready this long (loop time) before arming
 JUDGE_WAIT_S = 2.0  # a command whose retry was refused: how long the vehicle's state may take to show it
 WARNING_SEVERITY = 4  # MAV_SEVERITY_WARNING: STATUSTEXTs this severe or worse also go to the console
+ARM_RETRY_S = 15.0  # arming answered TEMPORARILY_REJECTED: asked again for this long (run time), then refused
+ARM_RETRY_EVERY_S = 1.0  # ... this long after the refusal was judged (JUDGE_WAIT_S) each time
 MODE_WAIT_S = 3.0  # a mode or the armed state accepted: how long its heartbeat may take (wall clock)
 HOLD_WAIT_S = 2.0  # at the end: how long a vehicle may take to show its hold mode (wall clock)
 
@@ -253,11 +255,28 @@ class VehicleSession:
         supervisor.expect(self.name, modes={mode})
 
     def arm(self) -> Procedure[None]:
-        """Arm (judged by the heartbeat's armed bit); the supervisor expects it armed from then on."""
+        """Arm (judged by the heartbeat's armed bit); the supervisor expects it armed from then on.
+
+        A TEMPORARILY_REJECTED answer ("retrying later should work", MAVLink's MAV_RESULT) is asked again
+        for ARM_RETRY_S: PX4 answers so while its health checks settle after boot ("Arming denied: Resolve
+        system health failures first", seen on PX4 SIH a few seconds after its readiness showed). Any other
+        refusal, or that one past ARM_RETRY_S, ends the procedure with the autopilot's reason.
+        """
         link = self.link
-        yield from self.judged(
-            "arming", lambda: link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0)), lambda: link.armed
-        )
+        give_up_s = self.ticker.sim_time_s + ARM_RETRY_S
+        while True:
+            try:
+                yield from self.judged(
+                    "arming",
+                    lambda: link.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0)),
+                    lambda: link.armed,
+                )
+                break
+            except CommandRefusedError as exc:
+                if exc.result != "MAV_RESULT_TEMPORARILY_REJECTED" or self.ticker.sim_time_s >= give_up_s:
+                    raise
+                self.event(f"arming: {exc}; asking again in {ARM_RETRY_EVERY_S:g} s", "warning")
+                yield from self.within(lambda: False, ARM_RETRY_EVERY_S)
         yield from self.until(lambda: link.armed, MODE_WAIT_S, "armed heartbeat")
         self.ticker.supervisor.expect(self.name, armed=True)
 

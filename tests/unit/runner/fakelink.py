@@ -42,6 +42,7 @@ class Faults:
 
     lose_ack: set[str] = field(default_factory=set)  # "arm", "mode", "takeoff": done, but no ACK (once each)
     refuse: set[str] = field(default_factory=set)  # "arm", "mode": refused, not done
+    arm_rejected_until_ms: int | None = None  # arming TEMPORARILY_REJECTED (PX4's words) until this sim time
     mode_at_ms: tuple[int, str] | None = None  # a pilot switches it to this mode at this sim time
     disarm_at_ms: int | None = None  # it disarms itself at this sim time
     ekf_never_ready: bool = False  # its estimator never gets an absolute position
@@ -308,6 +309,10 @@ class FakeLink:
     def command_long(self, command: int, params: tuple[float, ...] = (), **_kw: object) -> _Ack:
         if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
             self._command("arm")
+            until_ms = self.faults.arm_rejected_until_ms
+            if params and params[0] == 1 and until_ms is not None and self.t_ms < until_ms:
+                why = "Arming denied: Resolve system health failures first"
+                raise CommandRefusedError(self.name, "arm", "MAV_RESULT_TEMPORARILY_REJECTED", why)
             if params and params[0] == 1 and not self.ready:
                 raise CommandRefusedError(self.name, "arm", "MAV_RESULT_FAILED", "PreArm: EKF not ready")
             self.armed_ = bool(params and params[0] == 1)

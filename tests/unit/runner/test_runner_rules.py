@@ -18,6 +18,7 @@ from perimeter_mav.records import GameResult
 from perimeter_mav.runner.actuation import Fence, FenceError
 from perimeter_mav.runner.demo import start_homes
 from perimeter_mav.runner.game_runner import GameRunner
+from perimeter_mav.runner.session import ARM_RETRY_S
 from perimeter_mav.scenario import load_scenario
 
 from .fakelink import FakeLink, Faults
@@ -105,6 +106,27 @@ def test_a_refused_arm_aborts_and_names_it():
     assert g.result.terminal_event == "aborted"
     assert "intruder" in g.result.error and "arm" in g.result.error
     assert not g.intruder.armed and "defender: holding in BRAKE" in g.texts
+
+
+def test_arming_rejected_for_now_is_asked_again_and_the_game_plays():
+    # PX4 after boot: TEMPORARILY_REJECTED ("retrying later should work") while its health checks settle
+    g = play(intruder_faults=Faults(arm_rejected_until_ms=6_000))
+    assert g.result.error is None and g.result.terminal_event == "breach"
+    again = [
+        e for e in g.result.events if e.text.startswith("intruder: arming:") and "asking again" in e.text
+    ]
+    assert again and all(e.level == "warning" for e in again)
+    assert "Resolve system health failures first" in again[0].text
+    asked_ms = [t for t, what in g.intruder.commands if what == "arm"]
+    assert len(asked_ms) >= 3 and asked_ms[0] < 6_000 <= asked_ms[-1]  # armed by asking again
+
+
+def test_arming_rejected_for_good_ends_in_the_autopilots_words():
+    g = play(intruder_faults=Faults(arm_rejected_until_ms=10**9))
+    assert g.result.terminal_event == "aborted"
+    assert "MAV_RESULT_TEMPORARILY_REJECTED" in g.result.error and "health failures" in g.result.error
+    asked = [t for t, what in g.intruder.commands if what == "arm"]
+    assert asked[-1] - asked[0] >= ARM_RETRY_S * 1000  # asked again for ARM_RETRY_S, then given up
 
 
 def test_a_pilot_taking_over_mid_game_ends_it_and_the_other_vehicle_holds():
