@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Callable, Generator, Iterator, Sequence
+from functools import partial
 from typing import TypeVar
 
 import numpy as np
@@ -508,11 +509,27 @@ def _same(value: float | None, wanted: float) -> bool:
 
 
 def hold_all(ticker: Ticker, sessions: Sequence[VehicleSession]) -> None:
-    """Hold vehicles, healthiest link first (a dead one costs its retries); the supervisor lets go first."""
+    """Hold vehicles, healthiest link first (a dead one costs its retries); the supervisor lets go first.
+
+    A vehicle whose guided mode needs a setpoint stream (PX4 OFFBOARD) and is still in it is streamed, at its
+    hold point, until its turn comes: the holds before it take a mode change and a heartbeat each, and PX4
+    leaves OFFBOARD for its failsafe once setpoints stop for COM_OF_LOSS_T (1 s; seen on PX4 SIH 2 v 2 in
+    realtime: the captured rover, held last, said "Failsafe activated" and began a return). In lockstep
+    the holds' periods send no streams, so nothing changes there.
+    """
     ticker.supervisor.release()
-    ticker.mux.streams.clear()
-    for session in sorted(sessions, key=lambda s: not s.link_healthy):
+    streams = ticker.mux.streams
+    streams.clear()
+    order = sorted(sessions, key=lambda s: not s.link_healthy)
+    for session in order:
+        p = session.profile_
+        streamed = p is not None and p.stream_before_guided and session.link.in_mode(p.guided_mode)
+        here = session.hold_point_ned() if streamed else None
+        if here is not None:
+            streams[session.name] = partial(session.link.send_local_setpoint, here.copy(), np.zeros(3))
+    for session in order:
         session.hold()
+        streams.pop(session.name, None)
 
 
 def wait_ready(

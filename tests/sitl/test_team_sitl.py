@@ -27,9 +27,15 @@ def test_two_v_two_on_real_sitl_completes_held_with_the_sims_captures(autopilot,
             "intruder": "HOLD" if autopilot == "ardupilot" else "AUTO.LOITER"}  # fmt: skip
     for p in r.players:
         assert any(ln.endswith(f"{p.name}: holding in {hold[p.role]}") for ln in lines), p.name
+    # no failsafe on the way: PX4 left OFFBOARD for one ("Failsafe activated", a return) while the holds
+    # before its own took their time, before those not held yet were streamed at their hold points
+    assert not [ln for ln in lines if "Failsafe" in ln]
     sim = run_team_sim_game(ts, autopilot=autopilot, log=lambda _m: None)
     assert sim.error is None, sim.error
-    assert (r.captures, r.breaches) == (sim.captures, sim.breaches)
+    game = "\n".join(
+        ln for ln in lines if "game start" in ln or "capture" in ln or "breach" in ln or " -> " in ln
+    )
+    assert (r.captures, r.breaches) == (sim.captures, sim.breaches), game
     assert {p.name: p.terminal_event for p in r.players if p.role == "intruder"} == {
         p.name: p.terminal_event for p in sim.players if p.role == "intruder"
     }
