@@ -33,6 +33,7 @@ almost always, and costs the pair only the time it yields.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -133,6 +134,14 @@ def capturing(
     ]
 
 
+@functools.lru_cache(maxsize=32)
+def upper_pairs(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``np.triu_indices(n, 1)``: every pair ``i < j`` of ``n``, row by row (kept: numpy builds it in 20 us)."""
+    rows, cols = np.triu_indices(n, 1)
+    rows.flags.writeable = cols.flags.writeable = False
+    return rows, cols
+
+
 def pair_distances(pos_g_m: FloatArray) -> FloatArray:
     """(N, N) distances between every two of the positions (m)."""
     diff = pos_g_m[:, None, :] - pos_g_m[None, :, :]
@@ -161,14 +170,13 @@ def deconflict(
     acted: list[tuple[int, int]] = []
     if n < 2:
         return vel, acted
-    v_max = max(float(np.max(np.linalg.norm(vel, axis=1))), 1e-9)
+    # the fastest speed: np.linalg.norm's own sum of squares, the root taken once (it is monotonic)
+    v_max = max(math.sqrt(float((vel * vel).sum(axis=1).max())), 1e-9)
     reach = rule.keep_m + 2.0 * v_max * rule.horizon_s
     dist = pair_distances(pos_g_m) if distances_m is None else distances_m
-    near = [
-        (int(i), int(j))
-        for i, j in zip(*np.nonzero(np.triu(dist < reach, 1)), strict=True)
-        if dist[i, j] > 1e-9
-    ]
+    rows, cols = upper_pairs(n)
+    pair_m = dist[rows, cols]
+    near = [(int(rows[k]), int(cols[k])) for k in np.flatnonzero(pair_m < reach) if pair_m[k] > 1e-9]
     if not near:  # the common case: every pair too far apart to close the gap within the horizon
         return vel, acted
     low = [floor_m is not None and float(p[2]) <= floor_m + FLOOR_BAND_M for p in pos_g_m]

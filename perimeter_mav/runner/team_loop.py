@@ -34,7 +34,7 @@ from perimeter_mav.link.errors import LinkError
 from perimeter_mav.records import SwitchRecord, TeamTickRecord, TerminalRecord, TickRecord, winner_of
 from perimeter_mav.runner.actuation import Actuator, OnHemisphere
 from perimeter_mav.runner.assignment_view import AssignmentView, switch_text
-from perimeter_mav.runner.separation import SeparationRule, capturing, deconflict, pair_distances
+from perimeter_mav.runner.separation import SeparationRule, capturing, deconflict, pair_distances, upper_pairs
 from perimeter_mav.runner.session import VehicleSession
 from perimeter_mav.runner.stats import LoopStats
 from perimeter_mav.runner.supervision import FENCE_BREACHED, SupervisionError
@@ -396,7 +396,7 @@ class TeamGameLoop:
             return
         positions = np.array([pd[i] for i in playing])
         dist = pair_distances(positions)
-        closest = float(dist[np.triu_indices(len(playing), 1)].min())
+        closest = float(dist[upper_pairs(len(playing))].min())
         self.outcome.min_separation_m = min(self.outcome.min_separation_m, closest)
         if self.separation is None:
             return
