@@ -36,10 +36,13 @@ import functools
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Literal, Protocol, cast
+from typing import TYPE_CHECKING, Literal, Protocol, cast
 
 from perimeter_mav.mavwire import ARDUCOPTER_MODES, ARDUROVER_MODES, PX4_AUTO_SUB, PX4_MAIN
 from perimeter_mav.mavwire import mavlink2 as M
+
+if TYPE_CHECKING:
+    from perimeter_mav.link.telemetry_state import SysStatus
 
 TakeoffKind = Literal["command", "setpoint", "none"]
 SetpointForm = Literal["velocity", "position_velocity"]
@@ -217,6 +220,10 @@ class AutopilotProfile:
     speed_params: tuple[tuple[str, float], ...]  # (name, factor from m/s to the parameter's unit)
     gcs_failsafe_params: dict[str, dict[str, float]]  # scenario choice -> parameters to set for the game
     ekf_status: bool = False  # ArduPilot: readiness also needs EKF_STATUS_REPORT to show an absolute position
+    #: PX4 gives its pre-arm verdict in SYS_STATUS's PREARM_CHECK health bit alone, set while the current mode
+    #: could arm (``health_report.can_arm_mode_flags``), never in the present / enabled masks
+    #: (src/modules/mavlink/streams/SYS_STATUS.hpp)
+    prearm_health_only: bool = False
     #: REQUEST_DATA_STREAM group per message id, asked for where SET_MESSAGE_INTERVAL is refused (ArduPilot)
     data_streams: Mapping[int, int] | None = None
     max_stream_hz: float = 50.0  # fastest telemetry the stack streams (ArduPilot: below its main loop rate)
@@ -251,6 +258,15 @@ class AutopilotProfile:
     def speed_limits(self, speed_mps: float) -> dict[str, float]:
         """The parameters that cap the vehicle at ``speed_mps``, in their own units."""
         return {name: speed_mps * factor for name, factor in self.speed_params}
+
+    def prearm_verdict(self, status: SysStatus | None) -> bool | None:
+        """The autopilot's own pre-arm verdict from its SYS_STATUS (None: it gives none, or none yet)."""
+        if status is None:
+            return None
+        verdict = status.prearm_ok
+        if verdict is None and self.prearm_health_only:
+            return bool(status.health & M.MAV_SYS_STATUS_PREARM_CHECK)
+        return verdict
 
     def is_prearm_text(self, text: str) -> bool:
         """Whether a STATUSTEXT is the autopilot explaining why it cannot arm."""
@@ -424,6 +440,7 @@ PX4_MULTICOPTER = AutopilotProfile(
     takeoff="setpoint",
     setpoints_during_takeoff=True,
     prearm_prefixes=("Preflight Fail", "Arming denied", "Preflight"),
+    prearm_health_only=True,
     speed_params=(("MPC_XY_VEL_MAX", 1.0), ("MPC_Z_VEL_MAX_UP", 1.0), ("MPC_Z_VEL_MAX_DN", 1.0)),
     # offboard loss is always watched by PX4 (COM_OF_LOSS_T); the action: 4 land, 3 return
     gcs_failsafe_params={"land": {"COM_OBL_RC_ACT": 4.0}, "rtl": {"COM_OBL_RC_ACT": 3.0}},
@@ -450,6 +467,7 @@ PX4_ROVER = AutopilotProfile(
     takeoff="none",
     setpoints_during_takeoff=True,
     prearm_prefixes=("Preflight Fail", "Arming denied", "Preflight"),
+    prearm_health_only=True,
     speed_params=(("RO_SPEED_LIM", 1.0),),
     gcs_failsafe_params={"land": {"COM_OBL_RC_ACT": 5.0}, "rtl": {"COM_OBL_RC_ACT": 3.0}},
     slow_streams=(*_SLOW_COMMON, M.MAVLINK_MSG_ID_ODOMETRY),

@@ -440,7 +440,7 @@ def _prearm_check(s: VehicleSession, asked_s: float) -> Check:
     said = [
         st.text for st in link.statustexts if st.rx_mono_s >= asked_s and s.profile.is_prearm_text(st.text)
     ]
-    verdict = None if link.sys_status is None else link.sys_status.prearm_ok
+    verdict = s.profile.prearm_verdict(link.sys_status)
     words = f': "{said[-1]}"' if said else ""
     if verdict is False or said:
         return Check(

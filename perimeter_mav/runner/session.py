@@ -202,7 +202,7 @@ class VehicleSession:
         if p.ekf_status and not link.ekf_has_position:
             flags = "no EKF_STATUS_REPORT yet" if link.ekf_flags is None else f"flags 0x{link.ekf_flags:x}"
             missing.append(f"EKF has no absolute position yet ({flags})")
-        if link.sys_status is not None and link.sys_status.prearm_ok is False:
+        if p.prearm_verdict(link.sys_status) is False:
             said = next((st for st in reversed(link.statustexts) if p.is_prearm_text(st.text)), None)
             missing.append(f'pre-arm checks failing: "{said.text}"' if said else "pre-arm checks failing")
         if need_timesync and not link.clock_sync.ready:

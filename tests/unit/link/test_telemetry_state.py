@@ -223,3 +223,18 @@ def test_the_census_counts_the_vehicles_message_ids_those_the_dialect_lacks_incl
     s.handle(odd)
     s.handle(other.position(50))  # another system's frames are not this vehicle's streams
     assert s.rx_ids == {M.MAVLINK_MSG_ID_HEARTBEAT: 1, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 3, unknown_id: 1}
+
+
+@pytest.mark.parametrize("key", ["px4-multicopter", "px4-rover"])
+def test_px4s_pre_arm_verdict_is_its_health_bit_alone(key):
+    # PX4 (SYS_STATUS.hpp) sets MAV_SYS_STATUS_PREARM_CHECK in the health mask only, while the mode can arm;
+    # the masks as PX4 SIH sent them 3 s and 4 s after boot (0x320883f, then 0x1320c83f)
+    from perimeter_mav.link.telemetry_state import SysStatus
+
+    px4, ardupilot = PROFILES[key], PROFILES["ardupilot-copter"]
+    booting, ready = SysStatus(0x320883F, 0x320883F, 0x320883F), SysStatus(0x320883F, 0x320883F, 0x1320C83F)
+    assert px4.prearm_verdict(booting) is False and px4.prearm_verdict(ready) is True
+    assert ardupilot.prearm_verdict(ready) is None  # ArduPilot's verdict needs the present bit
+    said = SysStatus(M.MAV_SYS_STATUS_PREARM_CHECK, M.MAV_SYS_STATUS_PREARM_CHECK, 0)
+    assert px4.prearm_verdict(said) is False and ardupilot.prearm_verdict(said) is False  # present: as said
+    assert px4.prearm_verdict(None) is None
