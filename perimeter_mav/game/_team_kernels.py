@@ -537,13 +537,13 @@ def team_step(D, A, on, based, target, opp, drule, arule, nu, theta, flag, vD, v
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel once."""
-    from perimeter_mav.game.payoff import _pair_payoffs, most_threatening
+    from perimeter_mav.game.payoff import most_threatening, pair_payoffs_checked
 
     D = np.array([[5.0, 0.0, 8.0]])
     A = np.array([[20.0, 3.0, 0.0]])
     one = np.ones(1)
     yes = np.ones(1, np.bool_)
-    pay = _pair_payoffs(D, A, one, one, 10.0, None, yes, yes)
+    pay = pair_payoffs_checked(D, A, one, one, 10.0, None, yes, yes)
     most_threatening(pay)
     delayers(pay.winning, yes, yes, pay.delay_s, np.zeros(1, np.int64), np.zeros(1, np.bool_))
     steady(pay.winning, yes, yes, np.zeros(1, np.int64), yes.copy(), True, yes.copy())

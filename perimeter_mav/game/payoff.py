@@ -124,10 +124,10 @@ def pair_payoffs(
     vA = _speeds("intruder_speed_mps", intruder_speed_mps, m)
     d_on = _mask("defender_active", defender_active, n)
     a_on = _mask("intruder_active", intruder_active, m)
-    return _pair_payoffs(D, A, vD, vA, float(R), nu, d_on, a_on)
+    return pair_payoffs_checked(D, A, vD, vA, float(R), nu, d_on, a_on)
 
 
-def _pair_payoffs(
+def pair_payoffs_checked(
     D: FloatArray,
     A: FloatArray,
     vD: FloatArray,

@@ -39,7 +39,7 @@ from perimeter_mav.game.assignment import AssignmentPolicy, Switch, max_winning_
 from perimeter_mav.game.dispersal import DEFAULT_HEDGE_MARGIN, DEFAULT_MARGIN_S
 from perimeter_mav.game.errors import GameInputError
 from perimeter_mav.game.motion import DefenderMotion, IntruderMotion, capture_fraction, may_capture
-from perimeter_mav.game.payoff import THREAT_MARGIN, PairPayoff, _pair_payoffs, threats_array
+from perimeter_mav.game.payoff import THREAT_MARGIN, PairPayoff, pair_payoffs_checked, threats_array
 from perimeter_mav.game.pointgame import AimPolicy, l_d_over_R, l_s_over_R
 
 FloatArray = NDArray[np.float64]
@@ -448,7 +448,7 @@ def _play(
     ticks = 0
     while terminal is None:
         # the previous tick's payoff lends its arrays (read by nobody any more: one allocation a game)
-        pay = _pair_payoffs(
+        pay = pair_payoffs_checked(
             st.D, st.A, cfg.defender_speed_mps, cfg.intruder_speed_mps, cfg.R, cfg.nu, d_on, st.on, out=pay
         )
         asg = policy.assign(
@@ -476,7 +476,7 @@ def _play(
     if rec is not None:
         rec.tick(st, [None] * n, np.full(n, math.nan), None)
     if guaranteed is None:  # over before its first step (a one-vs-one defender_base reading, on the base)
-        pay = _pair_payoffs(
+        pay = pair_payoffs_checked(
             st.D, st.A, cfg.defender_speed_mps, cfg.intruder_speed_mps, cfg.R, cfg.nu, d_on, st.on
         )
         guaranteed = max_winning_matching(pay)

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perimeter_mav.game.assignment import Assignment, make_policy, max_winning_matching
-from perimeter_mav.game.payoff import PairPayoff, _pair_payoffs, most_threatening, pair_payoffs
+from perimeter_mav.game.payoff import PairPayoff, most_threatening, pair_payoffs, pair_payoffs_checked
 from perimeter_mav.records import SwitchRecord
 from perimeter_mav.team_scenario import TeamScenario
 
@@ -78,7 +78,9 @@ class AssignmentView:
         d_in, a_in = np.array(defender_in, dtype=np.bool_), np.array(intruder_in, dtype=np.bool_)
         D, A = np.array(pd, dtype=np.float64), np.array(pa_ground, dtype=np.float64)
         if np.isfinite(D).all() and np.isfinite(A).all():  # the rest was checked with the scenario
-            pay = _pair_payoffs(D, A, self.v_defender, self.v_intruder, self.ts.R_m, self.ts.nu, d_in, a_in)
+            pay = pair_payoffs_checked(
+                D, A, self.v_defender, self.v_intruder, self.ts.R_m, self.ts.nu, d_in, a_in
+            )
         else:  # says which positions are wrong
             pay = pair_payoffs(
                 D, A, self.v_defender, self.v_intruder, self.ts.R_m, nu=self.ts.nu,
