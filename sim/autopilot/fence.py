@@ -130,10 +130,17 @@ class Geofence:
     def outside_m(self, pos_ned_m: np.ndarray, cfg: FenceConfig) -> float:
         """How far outside the nearest enforced boundary it is (<= 0: inside all)."""
         n, e = float(pos_ned_m[0]), float(pos_ned_m[1])
-        out = [math.hypot(n - c.north_m, e - c.east_m) - c.radius_m for c in self.circles if c.inclusion]
-        if cfg.enabled and cfg.radius_m > 0:
-            out.append(math.hypot(n, e) - cfg.radius_m)
+        out = [
+            math.hypot(n - c.north_m, e - c.east_m) - c.radius_m for c in self.boundaries(cfg) if c.inclusion
+        ]
         return max(out, default=-math.inf)
+
+    def boundaries(self, cfg: FenceConfig) -> list[Circle]:
+        """Every enforced boundary circle: the uploaded ones, then the circle about home (an inclusion)."""
+        circles = list(self.circles) if self.has_items(cfg) else []
+        if cfg.enabled and cfg.radius_m > 0:
+            circles.append(Circle(0.0, 0.0, cfg.radius_m, True))
+        return circles
 
     # -- the tick -----------------------------------------------------------------------------------------
     def check(self, st: VehicleState | Kinematics, cfg: FenceConfig) -> None:
@@ -224,13 +231,10 @@ class Geofence:
         n, e, d = float(st.pos_ned_m[0]), float(st.pos_ned_m[1]), float(st.pos_ned_m[2])
         if cfg.enabled and cfg.alt_max_m > 0 and -d + reach >= cfg.alt_max_m:
             return False
-        if cfg.enabled and cfg.radius_m > 0 and math.hypot(n, e) + reach >= cfg.radius_m:
-            return False
-        if self.has_items(cfg):
-            for c in self.circles:
-                r = math.hypot(n - c.north_m, e - c.east_m)
-                if (r + reach >= c.radius_m) if c.inclusion else (r - reach <= c.radius_m):
-                    return False
+        for c in self.boundaries(cfg):
+            r = math.hypot(n - c.north_m, e - c.east_m)
+            if (r + reach >= c.radius_m) if c.inclusion else (r - reach <= c.radius_m):
+                return False
         return True
 
     def _avoidance_idle(self, st: VehicleState | Kinematics, cfg: FenceConfig, horizon_s: float) -> bool:
@@ -241,9 +245,7 @@ class Geofence:
         target = ap.target
         if target is None or target.has_pos or target.ref.vel_ned_mps is None:
             return True
-        circles = [c for c in self.circles if c.inclusion] if self.has_items(cfg) else []
-        if cfg.enabled and cfg.radius_m > 0:
-            circles.append(Circle(0.0, 0.0, cfg.radius_m, True))
+        circles = [c for c in self.boundaries(cfg) if c.inclusion]
         n, e = float(st.pos_ned_m[0]), float(st.pos_ned_m[1])
         v = st.vel_ned_mps
         travel = (math.hypot(float(v[0]), float(v[1])) + REACH_ACCEL_MPS2 * horizon_s) * horizon_s
@@ -286,12 +288,9 @@ class Geofence:
         self, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray, cfg: FenceConfig
     ) -> np.ndarray | None:
         """The velocity with its outward part towards each inclusion boundary limited (None: no limit)."""
-        circles = list(self.circles) if self.has_items(cfg) else []
-        if cfg.enabled and cfg.radius_m > 0:
-            circles.append(Circle(0.0, 0.0, cfg.radius_m, True))
         vel = np.array(vel_ned_mps, dtype=np.float64)
         changed = False
-        for c in circles:
+        for c in self.boundaries(cfg):
             if not c.inclusion:
                 continue
             off = np.array([float(pos_ned_m[0]) - c.north_m, float(pos_ned_m[1]) - c.east_m])
