@@ -708,7 +708,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     try:
         cfg = IdentifyConfig(
             speed_mps=args.speed, altitude_m=args.altitude, rate_hz=args.rate, climb=not args.no_climb,
-            land=not args.no_land,
+            land=not args.no_land, settle_s=args.settle,
         )  # fmt: skip
     except ValueError as exc:
         raise CliError(f"perimeter-mav identify: {exc}") from None
@@ -1204,6 +1204,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ident.add_argument(
         "--rate", type=_finite, default=20.0, help="command rate (Hz), default 20 (the game's loop)"
+    )
+    ident.add_argument(
+        "--settle",
+        type=_finite,
+        metavar="S",
+        default=1.0,
+        help="the hover must be still this long before the program (s), default 1; longer waits out a "
+        "wandering hover (within 120 s of the climb)",
     )
     ident.add_argument("--no-climb", action="store_true", help="leave out the climbing / descending steps")
     ident.add_argument("--no-land", action="store_true", help="hold at the end instead of landing")

@@ -46,7 +46,6 @@ FloatArray = NDArray[np.float64]
 
 LEASH_M = 1.0  # position_velocity form: the reference never runs farther ahead than this
 SETTLE_SPEED_MPS = 0.1
-SETTLE_S = 1.0
 BRAKE_S = 2.0
 
 
@@ -66,6 +65,9 @@ class IdentifyConfig:
     land: bool = True
     ready_timeout_s: float = 120.0
     start_timeout_s: float = 120.0
+    #: how long the hover must be still before the program (s): a longer stillness waits out a wandering
+    #: hover (PX4 SIH's estimator: docs/runner.md, "Identifying a vehicle"), within ``start_timeout_s``
+    settle_s: float = 1.0
 
     def __post_init__(self) -> None:
         """Validate, naming the field."""
@@ -76,6 +78,7 @@ class IdentifyConfig:
             ("turn_radius_m", 0.5, 1000.0),
             ("ready_timeout_s", 1.0, 3600.0),
             ("start_timeout_s", 1.0, 3600.0),
+            ("settle_s", 0.1, 600.0),
         ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
@@ -99,6 +102,7 @@ class IdentifyRun:
     clock_rate: float | None = None
     timesync_rtt_ms: float | None = None
     landed: bool | None = None
+    settle_s: float | None = None  # how long the hover was still before the program
 
 
 class IdentifyRunner:
@@ -219,18 +223,23 @@ class IdentifyRunner:
             f"the climb to {alt:g} m",
         )
         self._stream(hover.copy(), None)
-        self._wait(self._settled(hover), self.cfg.start_timeout_s, "settling at the hover point")
-        self._event(f"hovering at {np.round(hover, 2).tolist()} (NED)")
+        settle = self.cfg.settle_s
+        self._wait(
+            self._settled(hover, settle),
+            self.cfg.start_timeout_s,
+            f"settling at the hover point (still for {settle:g} s)",
+        )
+        self._event(f"hovering at {np.round(hover, 2).tolist()} (NED), still for {settle:g} s")
         return hover
 
-    def _settled(self, hover: FloatArray) -> Callable[[], bool]:
-        """Within 0.3 m of the hover point and still for SETTLE_S.
+    def _settled(self, hover: FloatArray, settle_s: float) -> Callable[[], bool]:
+        """Within 0.3 m of the hover point and still for ``settle_s``.
 
         Still by the reported velocity or, where the velocity estimate is noisy (PX4 SIH's spikes above 0.1
         m/s while it hovers), by the positions of that span, as the game runner judges its start.
         """
         t_calm: list[float] = []
-        stillness = PositionStillness(SETTLE_S, SETTLE_SPEED_MPS)
+        stillness = PositionStillness(settle_s, SETTLE_SPEED_MPS)
         link = self.link
 
         def settled() -> bool:
@@ -244,7 +253,7 @@ class IdentifyRunner:
             elif not t_calm:
                 t_calm.append(now)
             still = stillness.still(now, (local.pos_ned_m.copy(),), inside)
-            return (bool(t_calm) and now - t_calm[0] >= SETTLE_S) or still
+            return (bool(t_calm) and now - t_calm[0] >= settle_s) or still
 
         return settled
 
@@ -354,6 +363,7 @@ class IdentifyRunner:
             clock_rate=sync.rate() if sync.ready and not self.lockstep else None,
             timesync_rtt_ms=None if rtt is None or self.lockstep else rtt * 1e3,
             landed=landed,
+            settle_s=self.cfg.settle_s,
         )
 
 
@@ -441,6 +451,7 @@ def identify_report(
             "rate_hz": config.rate_hz,
             "turn_radius_m": config.turn_radius_m,
             "climb": config.climb,
+            "settle_s": run.settle_s,
             "duration_s": program_duration_s(segments),
             "segments": [{"name": s.name, "kind": s.kind, "duration_s": s.duration_s} for s in segments],
         },

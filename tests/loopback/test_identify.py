@@ -54,6 +54,7 @@ def test_cli_realtime_px4_form_writes_the_documented_json(tmp_path: Path, capsys
     )
     assert d["vehicle"]["lockstep"] is False and d["vehicle"]["clock_rate"] == pytest.approx(4.0, rel=0.2)
     assert set(d["model"]) == {"lag_s", "delay_s", "accel_max_mps2", "jerk_max_mps3"}
+    assert d["experiment"]["settle_s"] == 1.0 and any("still for 1 s" in e for e in d["events"])
     # the position_velocity form also tracks a reference position: after a step the vehicle catches up with
     # it, an overshoot a velocity lag cannot follow (docs/runner.md, "Identifying a vehicle"); still far
     # better than the linear model

@@ -15,7 +15,8 @@ import pytest
 
 from mission.experiments import compare
 from mission.experiments.runs import execute, scenario_for
-from perimeter_mav.identify import fit
+from perimeter_mav.closedloop import ClosedLoopModel
+from perimeter_mav.identify import evaluate, fit
 from perimeter_mav.runner.identify import IdentifyConfig, identify_on
 from perimeter_mav.runner.sitl import free_instance, start_ardupilot, start_px4
 
@@ -42,9 +43,15 @@ def test_identify_px4_sih(px4_build, sitl_procs) -> None:
     run = identify_on(p.url, IdentifyConfig(), log=lambda _m: None)
     assert run.profile == "px4-multicopter" and run.setpoint_form == "position_velocity"
     res = fit(run.record)
-    # measured 65.7 % and 66.3 % (two runs): SIH's velocity estimate is noisy (0.076 m/s RMS at hover) and
-    # the position + velocity form catches up after a step (docs/runner.md, "Identifying a vehicle")
-    assert res.error.fit_percent > 60.0 and res.error.rms_mps < res.linear_error.rms_mps
+    # SIH's hover wanders from run to run (its estimator: heading swings of 5-25 degrees, 0.3-0.8 m/s for tens
+    # of seconds; docs/runner.md, "Identifying a vehicle"): twelve runs fitted 53.4-70.6 %, a vehicle doing each
+    # command at once 39-49 % on the same records (13-26 points less), horizons 0.33-0.59 s. Commands stamped
+    # 0.4 s early or 0.5 s late fail it (a recorded run refitted so: horizon 0.90 s; 3 points above the
+    # instant vehicle)
+    instant = evaluate(ClosedLoopModel(lag_s=0.0, delay_s=0.0), run.record)
+    assert res.error.fit_percent > 50.0 and res.error.fit_percent > instant.fit_percent + 8.0
+    assert 0.25 < res.model.horizon_s < 0.8 and res.error.rms_mps <= res.linear_error.rms_mps
+    assert run.settle_s == 1.0 and run.landed is True
 
 
 @pytest.mark.parametrize("config", ["C4"])

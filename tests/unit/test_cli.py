@@ -49,6 +49,10 @@ def test_solve_human_output_and_vd():
         (["identify", "--vehicle", "udpout:127.0.0.1:9", "--sim", "native"], "exactly one of"),
         (["identify", "--vehicle", "udpout:127.0.0.1:9", "--speedup", "2"], "--speedup applies"),
         (["identify", "--vehicle", "udpout:127.0.0.1:9", "--speed", "0"], "speed_mps"),
+        (
+            ["identify", "--vehicle", "udpout:127.0.0.1:9", "--settle", "0"],
+            "settle_s = 0.0: accepted [0.1, 600]",
+        ),
         (["identify", "--sitl", "px4", "--lockstep"], "--lockstep is perimeter-sim's"),
         (["experiment", "scale", "--strategies", "optimal,predictive"], "compare experiment only"),
         (["experiment", "compare", "--strategies", "optimal,greedy"], "each once, from baseline"),
