@@ -44,7 +44,7 @@ def test_identify_px4_sih(px4_build, sitl_procs) -> None:
     assert run.profile == "px4-multicopter" and run.setpoint_form == "position_velocity"
     res = fit(run.record)
     # SIH's hover wanders from run to run (its estimator: heading swings of 5-25 degrees, 0.3-0.8 m/s for tens
-    # of seconds; docs/runner.md, "Identifying a vehicle"): twelve runs fitted 53.4-70.6 %, a vehicle doing each
+    # of seconds; docs/runner.md, "Identifying a vehicle"): twelve runs fitted 53.4-67.7 %, a vehicle doing each
     # command at once 39-49 % on the same records (13-26 points less), horizons 0.33-0.59 s. Commands stamped
     # 0.4 s early or 0.5 s late fail it (a recorded run refitted so: horizon 0.90 s; 3 points above the
     # instant vehicle)
