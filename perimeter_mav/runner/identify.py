@@ -102,7 +102,6 @@ class IdentifyRun:
     clock_rate: float | None = None
     timesync_rtt_ms: float | None = None
     landed: bool | None = None
-    settle_s: float | None = None  # how long the hover was still before the program
 
 
 class IdentifyRunner:
@@ -363,7 +362,6 @@ class IdentifyRunner:
             clock_rate=sync.rate() if sync.ready and not self.lockstep else None,
             timesync_rtt_ms=None if rtt is None or self.lockstep else rtt * 1e3,
             landed=landed,
-            settle_s=self.cfg.settle_s,
         )
 
 
@@ -451,7 +449,7 @@ def identify_report(
             "rate_hz": config.rate_hz,
             "turn_radius_m": config.turn_radius_m,
             "climb": config.climb,
-            "settle_s": run.settle_s,
+            "settle_s": config.settle_s,
             "duration_s": program_duration_s(segments),
             "segments": [{"name": s.name, "kind": s.kind, "duration_s": s.duration_s} for s in segments],
         },

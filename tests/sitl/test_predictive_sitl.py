@@ -51,7 +51,7 @@ def test_identify_px4_sih(px4_build, sitl_procs) -> None:
     instant = evaluate(ClosedLoopModel(lag_s=0.0, delay_s=0.0), run.record)
     assert res.error.fit_percent > 50.0 and res.error.fit_percent > instant.fit_percent + 8.0
     assert 0.25 < res.model.horizon_s < 0.8 and res.error.rms_mps <= res.linear_error.rms_mps
-    assert run.settle_s == 1.0 and run.landed is True
+    assert any("still for 1 s" in e for e in run.events) and run.landed is True
 
 
 @pytest.mark.parametrize("config", ["C4"])
